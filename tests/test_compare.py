@@ -230,6 +230,8 @@ def test_analytical_band_is_asabe_d497_at_the_measured_speed(analysis):
 def _copy_campaign(src: Path, dst: Path, toml: str) -> Path:
     shutil.copytree(src / "runs", dst / "runs")
     shutil.copytree(src / "penetrometer", dst / "penetrometer")
+    if (src / ".fieldlog").is_dir():     # the runs' summaries travel with them: their keys are content and settings
+        shutil.copytree(src / ".fieldlog", dst / ".fieldlog")
     (dst / "campaign.toml").write_text(toml, encoding="utf-8")
     return dst
 

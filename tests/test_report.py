@@ -83,6 +83,7 @@ def test_fieldlog_compare_pools_a_campaigns_toml(report, tmp_path, capsys):
     for n in ("season-1", "season-2"):
         shutil.copytree(src / "runs", tmp_path / n / "runs")
         shutil.copytree(src / "penetrometer", tmp_path / n / "penetrometer")
+        shutil.copytree(src / ".fieldlog", tmp_path / n / ".fieldlog")    # the runs' summaries: pooling is tested here
         text = (src / "campaign.toml").read_text()
         (tmp_path / n / "campaign.toml").write_text(re.sub(r'(?m)^name = .*$', f'name = "{n}"', text, count=1))
     (tmp_path / "campaigns.toml").write_text('[pool]\nname = "two seasons"\ncampaigns = ["season-1", "season-2"]\n')
