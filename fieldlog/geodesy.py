@@ -2,7 +2,7 @@
 
 Plain functions on arrays (degrees in, metres out), the one model of the Earth in the project,
 for everyone who turns GNSS fixes into distances along a plot: the logger's live zone markers
-(:class:`fieldlog.decode.pipeline.DistanceZone`), the viewer's local track
+(:class:`fieldlog.decode.gnss_pipeline.DistanceZone`), the viewer's local track
 (:mod:`fieldlog.view.send`), the test zone by distance (:func:`compare.zones.zone_by_distance`),
 the run's figures and zone in metres (:mod:`compare.run`), the probes' positions
 (:mod:`compare.probe_runs`); and back (metres to degrees) for the emulated rig's GNSS receiver

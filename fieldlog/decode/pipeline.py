@@ -13,7 +13,9 @@ decoded values bit for bit (gaps and counter wraps included).
     SourceEvent gap / dropped records -> flush() then on_gap()
 
 Each channel is stored in the type that holds its values exactly
-(:mod:`fieldlog.decode.resolution`); the device's ``sample_dtypes`` say which.
+(:mod:`fieldlog.decode.resolution`); the device's ``sample_dtypes`` say which. The base class lives in
+:mod:`fieldlog.decode.source_pipeline`, the GNSS receiver's pipeline in :mod:`fieldlog.decode.gnss_pipeline`
+(both re-exported here); this module holds the CAN, J1939 and DAQ-frame pipelines and :func:`pipeline_for`.
 
 Example
 -------
@@ -33,145 +35,21 @@ Example
 
 from __future__ import annotations
 
-import json
 from collections import deque
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
 from fieldlog.decode.blocks import SignalBuffer
+from fieldlog.decode.gnss_pipeline import DistanceZone, NmeaPipeline
 from fieldlog.decode.resolution import decode_column, signal_dtype, stack_columns, storage_dtype
+from fieldlog.decode.source_pipeline import COUNTER_GAP_LABEL, GAP_MARKER_S, Notes, SourcePipeline
 from fieldlog.errors import ProfileError
-from fieldlog.geodesy import distance_from_m
 from fieldlog.records import FLAG_ERROR, FLAG_REMOTE, CanRecord, SerialRecord, SignalSink
 from fieldlog.sources.clock import DeviceClock, unwrap_counter
 
 __all__ = ["SourcePipeline", "CanPipeline", "J1939Pipeline", "FramesPipeline", "NmeaPipeline", "DistanceZone",
            "Notes", "pipeline_for", "j1939_parts", "GAP_MARKER_S", "COUNTER_GAP_LABEL"]
-
-GAP_MARKER_S = 0.05                    # counter jumps of at least this much get a gap marker
-NMEA_WARMUP_S = 1.0                    # receiver seconds of fixes held before the first is placed
-COUNTER_GAP_LABEL = "samples missing (counter jump)"   # ends the label of such a marker
-_DAY_NS = 86_400_000_000_000
-
-
-class Notes(Protocol):
-    """Where a pipeline's markers and log lines go (the logger keeps and writes them)."""
-
-    def marker(self, t_ns: int, kind: str, label: str = "", source: str = "", end_ns: int = 0) -> None: ...
-
-    def log(self, level: str, message: str, t_ns: int | None = None) -> None: ...
-
-
-class SourcePipeline:
-    """Records of one profile source -> decoded samples on its device clock, written to a sink.
-
-    Subclasses: :class:`CanPipeline` (``decoder = "dbc"``), :class:`J1939Pipeline`
-    (``"j1939"``), :class:`FramesPipeline` (``"frames"``), :class:`NmeaPipeline` (``"nmea"``);
-    :func:`pipeline_for` picks one.  The
-    caller writes the raw record itself (raw first) and then hands it to :meth:`handle`; a
-    transport gap or dropped records are announced with :meth:`on_gap` (after :meth:`flush`).
-
-    Parameters
-    ----------
-    src : fieldlog.profiles.Source
-    sink : SignalSink
-        Where devices are declared and blocks, fixes and motion go.
-    notes : Notes
-        Where markers (counter gaps, zone boundaries) and log lines go.
-    """
-
-    kind = ""
-
-    def __init__(self, src: Any, sink: SignalSink, notes: Notes) -> None:
-        self.src = src
-        self.name = src.name
-        self.log = notes
-        self.w = sink
-        self.frames = 0               # decoded frames / sentences
-        self.crc_errors = 0
-        self.rejected = 0
-        self.sequence_gaps = 0
-        self.samples_missing = 0
-        self.after_gap = False        # the next data follow a transport gap or dropped records
-        self.out_of_range: dict[str, int] = {}   # channel -> decoded samples beyond the profile's sensor range
-        self.buffer: SignalBuffer | None = None
-        self.clock: DeviceClock | None = None
-
-    def handle(self, rec: Any) -> None:
-        """Decode one record of this source (its raw data already written by the caller)."""
-        raise NotImplementedError
-
-    def dtypes(self) -> list[str]:
-        """The storage type of each channel (see :mod:`fieldlog.decode.resolution`)."""
-        return ["<f4"] * len(self.src.channels)
-
-    def on_gap(self) -> None:
-        self.after_gap = True
-
-    def flush(self, final: bool = False) -> None:
-        if self.buffer is not None:
-            self.buffer.flush(final)
-
-    def counters(self) -> dict[str, int]:
-        return {"crc_errors": self.crc_errors, "rejected": self.rejected, "sequence_gaps": self.sequence_gaps,
-                "out_of_range": sum(self.out_of_range.values())}
-
-    def _check_range(self, index: np.ndarray, cols: list[np.ndarray]) -> None:
-        """Count decoded values beyond a channel's sensor range (``range`` in the profile) and say so
-        once per channel: they are written as decoded (the raw data are kept), and flagged."""
-        for ch, col in zip(self.src.channels, cols):
-            if ch.range is None:
-                continue
-            bad = ch.out_of_range(col)
-            n = int(np.count_nonzero(bad))
-            if not n:
-                continue
-            if ch.name not in self.out_of_range:
-                j = int(np.flatnonzero(bad)[0])
-                lo, hi = ch.range
-                self.log.log("warning", f"{self.name}: {ch.name} = {float(col[j]):.6g} {ch.unit} at device sample "
-                             f"{int(index[j])} is beyond the sensor's range [{lo:g}, {hi:g}] {ch.unit} (profile): "
-                             "a decoding, wiring or calibration fault? such samples are counted as out of range")
-            self.out_of_range[ch.name] = self.out_of_range.get(ch.name, 0) + n
-
-    def _gap_marker(self, first_missing: int, missing: int) -> None:
-        if self.clock is None or missing < GAP_MARKER_S * self.src.fs_Hz or not self.clock.ready:
-            return
-        t0 = int(self.clock.time_of(first_missing))
-        t1 = int(self.clock.time_of(first_missing + missing))
-        self.log.marker(t0, "gap", f"{missing} {COUNTER_GAP_LABEL}", self.name, t1)
-
-    def device_metadata(self) -> dict[str, str]:
-        """The channel metadata of the decoded device (how it was decoded)."""
-        s = self.src
-        mapping = [{"signal": c.signal, "name": c.name, "unit": c.unit, "sign": c.sign, "scale": c.scale,
-                    "offset": c.offset, **({"range": list(c.range)} if c.range is not None else {})}
-                   for c in s.channels]
-        meta = {"source": s.name, "transport": s.transport, "decoder": s.decoder, "mapping": json.dumps(mapping),
-                "clock": "counter x nominal period, lower-envelope fit of arrival times"}
-        ranges = {c.name: list(c.range) for c in s.channels if c.range is not None}
-        if ranges:
-            meta["ranges"] = json.dumps(ranges)          # the sensor's range per channel: readers check against it
-        return meta
-
-    def _declare(self) -> None:
-        s = self.src
-        self._dtypes = self.dtypes()
-        self.w.add_device(s.name, s.channel_names, s.units, s.fs_Hz, dtypes=self._dtypes, **self.device_metadata())
-        self.clock = DeviceClock(s.fs_Hz)
-        self.buffer = SignalBuffer(self.w, s.name, s.fs_Hz, self.clock, len(s.channels))
-        self._skew_warned = False
-
-    def _check_skew(self) -> None:
-        c = self.clock
-        if c is None or self._skew_warned or c.span_samples < 10 * c.fs_Hz:
-            return
-        skew = c.skew
-        if skew is not None and abs(skew) > 0.1:       # tens of percent: not a crystal, not a lagging reader
-            self._skew_warned = True
-            self.log.log("warning", f"{self.name}: the device delivers {1 / (1 + skew):.3f} x its nominal rate "
-                         f"({c.fs_Hz:g} Hz) on the run clock; is the profile's fs_Hz (or --speedup) right?")
 
 
 class CanPipeline(SourcePipeline):
@@ -492,152 +370,6 @@ def _warm_up(layout: Any) -> None:
     spf = int(layout.samples_per_frame)
     raw = np.zeros((2 * spf, len(layout.field_names)))
     FrameDecoder(layout).feed(encode_frames(layout, 0, raw))
-
-
-class DistanceZone:
-    """Zone boundaries from GNSS: where the straight-line distance from the first fix crosses start/end."""
-
-    def __init__(self, start_m: float, end_m: float) -> None:
-        self.start_m, self.end_m = float(start_m), float(end_m)
-        self.origin: tuple[float, float] | None = None
-        self.prev: tuple[int, float] | None = None
-        self.state = 0
-
-    def distance_m(self, lat: float, lon: float) -> float:
-        return distance_from_m(lat, lon, *self.origin)  # type: ignore[misc]
-
-    def update(self, t_ns: int, lat: float, lon: float) -> list[tuple[str, int, str]]:
-        if self.origin is None:
-            self.origin = (lat, lon)
-            self.prev = (t_ns, 0.0)
-            return []
-        d = self.distance_m(lat, lon)
-        out = []
-        for state, target, kind in ((0, self.start_m, "zone_start"), (1, self.end_m, "zone_end")):
-            if self.state == state and d >= target:
-                t0, d0 = self.prev  # type: ignore[misc]
-                frac = (target - d0) / (d - d0) if d > d0 else 1.0
-                t = int(t0 + min(max(frac, 0.0), 1.0) * (t_ns - t0))
-                out.append((kind, t, f"{target:g} m from the first fix (GNSS distance)"))
-                self.state = state + 1
-        self.prev = (t_ns, d)
-        return out
-
-
-class NmeaPipeline(SourcePipeline):
-    """NMEA sentences -> GNSS fixes and motion (RMC/VTG/GGA) on the receiver's clock; zone markers.
-
-    The first :data:`NMEA_WARMUP_S` of receiver time are held until the fit of the receiver's
-    clock has seen their arrivals: placed on the first arrival alone, they would carry all the
-    latency of a reader that was slow to start.
-    """
-
-    kind = "nmea"
-
-    def __init__(self, src: Any, sink: SignalSink, notes: Notes, zone_m: tuple[float, float] | None = None) -> None:
-        super().__init__(src, sink, notes)
-        from fieldlog.decode.nmea import NmeaDecoder
-
-        self.dec = NmeaDecoder()
-        # GNSS time is the receiver's: fit its offset to arrivals (1 "sample" = 1 ns of fix time)
-        self.gclock = DeviceClock(1e9, min_span_s=10.0, max_skew_ppm=200.0)
-        self.zone = DistanceZone(*zone_m) if zone_m else None
-        self.seen_gga = False
-        self.seen_rmc = False
-        self._mapped: dict[int, int] = {}
-        self._last_tod: int | None = None
-        self._days = 0
-        self._last_ft: int | None = None
-        self._last_t = 0
-        self.fixes = 0
-        self._held: list[tuple[int, int, str, bool, float, float, float, float, float]] | None = []
-        self._first_ft: int | None = None
-
-    def on_gap(self) -> None:
-        super().on_gap()
-        self.dec.reset()
-
-    def _index(self, tod: int) -> int:
-        """Receiver time of day -> a monotonic ns count (midnight unwrapped); the date plays no part,
-        so a receiver whose date disagrees with the host's still maps by one offset."""
-        if self._last_tod is not None and tod < self._last_tod - _DAY_NS // 2:
-            self._days += 1
-        self._last_tod = tod
-        return self._days * _DAY_NS + tod
-
-    def _map(self, ft: int) -> int:
-        """Receiver time -> host time by the fit, keeping the fixes in order."""
-        t_fit = int(self.gclock.time_of(ft))
-        if self._last_ft is None or ft <= self._last_ft:
-            t = t_fit
-        else:
-            # fixes are sparse (10 Hz): follow the fit at once, but never closer to the previous
-            # fix than half their spacing, so that they stay in order
-            t = max(t_fit, self._last_t + (ft - self._last_ft) // 2)
-        if self._last_ft is None or ft > self._last_ft:
-            self._last_ft, self._last_t = ft, t
-        return t
-
-    def handle(self, rec: SerialRecord) -> None:
-        b = self.dec.feed(rec.data, rec.offset)
-        st = self.dec.stats
-        self.crc_errors, self.rejected, self.frames = st.crc_errors, st.rejected, st.sentences
-        if len(b) == 0:
-            return
-        gi = np.array([self._index(int(x)) if x >= 0 else -1 for x in b.time_of_day_ns], np.int64)
-        timed = gi >= 0
-        if timed.any():
-            self.gclock.observe(gi[timed], np.full(int(timed.sum()), rec.t_ns, np.int64))
-            if self._first_ft is None:
-                self._first_ft = int(gi[timed][0])
-        for i in range(len(b)):
-            item = (int(gi[i]), int(rec.t_ns), str(b.kind[i]), bool(b.valid[i]), float(b.latitude[i]),
-                    float(b.longitude[i]), float(b.altitude_m[i]), float(b.speed_m_s[i]), float(b.course_deg[i]))
-            if self._held is not None:
-                self._held.append(item)
-            else:
-                self._write(*item)
-        if self._held is not None and timed.any() and int(gi[timed][-1]) - self._first_ft >= NMEA_WARMUP_S * 1e9:
-            self._release()
-
-    def flush(self, final: bool = False) -> None:
-        if final:
-            self._release()
-
-    def _release(self) -> None:
-        """Place and write the fixes held at the start, now that the clock fit has seen them arrive."""
-        held, self._held = self._held, None
-        for item in held or ():
-            self._write(*item)
-
-    def _write(self, ft: int, t_arrival: int, kind: str, valid: bool, lat: float, lon: float, alt_m: float,
-               spd: float, crs: float) -> None:
-        """One sentence's fix or motion at its time: the receiver's time through the fit, else its arrival."""
-        if ft >= 0:
-            t = self._mapped.get(ft)
-            if t is None:
-                t = self._map(ft)
-                self._mapped[ft] = t
-                if len(self._mapped) > 16:
-                    self._mapped.pop(next(iter(self._mapped)))
-        else:
-            t = t_arrival
-        if not valid:
-            return
-        if kind == "GGA" or (kind == "RMC" and not self.seen_gga):
-            if kind == "GGA":
-                self.seen_gga = True
-            if np.isfinite(lat) and np.isfinite(lon):
-                self.w.write_gnss_fix(t, lat, lon, alt_m if np.isfinite(alt_m) else 0.0, frame_id=self.name)
-                self.fixes += 1
-                if self.zone is not None:
-                    for mk, mt, label in self.zone.update(t, lat, lon):
-                        self.log.marker(mt, mk, label, self.name)
-        if kind == "RMC" or (kind == "VTG" and not self.seen_rmc):
-            if kind == "RMC":
-                self.seen_rmc = True
-            if np.isfinite(spd):
-                self.w.write_gnss_motion(t, spd, crs if np.isfinite(crs) else float("nan"))
 
 
 def pipeline_for(src: Any, sink: SignalSink, notes: Notes, zone_m: tuple[float, float] | None = None,
