@@ -77,7 +77,7 @@ def rebuild_decoded(path: str | os.PathLike[str], out: str | os.PathLike[str]) -
         ``out`` cannot be written (nothing of it is left behind).
     """
     import fieldlog
-    from fieldlog.store.reader import decode_payload
+    from fieldlog.store.payload import decode_payload
     from fieldlog.store.schemas.fieldlog_pb2 import SignalBlock
     from fieldlog.store.walk import Scan, walk
     from fieldlog.store.writer import RecordingWriter

@@ -541,7 +541,8 @@ def _copy_and_replay(w: Any, src: Path, rec: Any, drop_topics: set[str], rebuilt
     """One walk through the recording in file order: copy what stays, feed the profile pipelines
     the frames, gaps and drops exactly as the logger met them; returns the rebuilt devices'
     original block clocks."""
-    from fieldlog.store.reader import Scan, parse_block_clock, walk
+    from fieldlog.store.payload import parse_block_clock
+    from fieldlog.store.walk import Scan, walk
 
     scan = Scan()
     copier = _Copier(w, scan)

@@ -47,7 +47,7 @@ class Replayer:
         return set(self.can) | set(self.serial)
 
     def message(self, topic: str, payload: Any) -> None:
-        from fieldlog.store.reader import decode_payload, parse_can_batch, parse_log, parse_marker
+        from fieldlog.store.payload import decode_payload, parse_can_batch, parse_log, parse_marker
 
         name = self.can.get(topic)
         if name is not None:

@@ -22,7 +22,6 @@ from __future__ import annotations
 import json
 import os
 import struct
-from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 from typing import Any, Callable
@@ -32,118 +31,10 @@ import pandas as pd
 
 from fieldlog.errors import RecordingError, clip
 from fieldlog.store import layout as L
-
+from fieldlog.store.arrays import CanFrameArrays, ChannelInfo, SignalArrays
 from fieldlog.store.integrity import IndexInfo, describe, missing_chunks, read_index, summary_crc_ok
+from fieldlog.store.payload import can_columns, log_level
 from fieldlog.store.walk import MAGIC, Damage, Scan, walk  # noqa: F401  (walk: the one pass over a file)
-
-
-
-@dataclass
-class ChannelInfo:
-    """One MCAP channel: topic, schema name, encoding, message count and channel metadata."""
-
-    id: int
-    topic: str
-    schema: str
-    encoding: str
-    messages: int
-    metadata: dict[str, str] = field(default_factory=dict)
-    first_ns: int | None = None
-    last_ns: int | None = None
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"topic": self.topic, "schema": self.schema, "encoding": self.encoding, "messages": self.messages,
-                "metadata": self.metadata}
-
-
-@dataclass
-class SignalArrays:
-    """Decoded samples of one device on its sample clock.
-
-    Attributes
-    ----------
-    device : str
-    t_ns : ndarray of int64, shape (n,)
-        Sample times, ns since the Unix epoch (UTC).
-    values : ndarray, shape (n, n_channels)
-        The samples, in the channels' stored type when they share one (float32 for the force
-        and accelerometer channels, and for every recording of layout 1); with mixed types, the
-        smallest type that holds them all (float64 beside 64-bit integers: use :meth:`column`
-        for the exact values).
-    names, units : list of str
-        Channel names (with units in the name, e.g. ``draft_N``) and units.
-    fs_Hz : float
-        Nominal sample rate of the device.
-    start_ns : int
-        The run start (t = 0 of :attr:`t_s`).
-    block_first_index, block_samples : ndarray
-        Device counter of each block's first sample and its sample count; :attr:`index` (the
-        counter of every sample) and :attr:`gaps` derive from them.
-    """
-
-    device: str
-    t_ns: np.ndarray
-    values: np.ndarray
-    names: list[str]
-    units: list[str]
-    fs_Hz: float
-    start_ns: int
-    block_first_index: np.ndarray
-    block_samples: np.ndarray
-    dtypes: list[str] = field(default_factory=list)
-    records: np.ndarray | None = None
-
-    @property
-    def index(self) -> np.ndarray:
-        """Device sample counter of every sample (uint64; built on demand from the blocks)."""
-        starts = np.repeat(self.block_first_index.astype(np.int64) - np.concatenate(([0], np.cumsum(self.block_samples)[:-1])),
-                           self.block_samples)
-        return (starts + np.arange(starts.size, dtype=np.int64)).astype(np.uint64)
-
-    @property
-    def t_s(self) -> np.ndarray:
-        """Sample times in seconds from the run start (float64)."""
-        return (self.t_ns - self.start_ns) / 1e9
-
-    def column(self, name: str) -> np.ndarray:
-        """The samples of one channel by name (e.g. ``"draft_N"``), in the type it is stored in."""
-        try:
-            j = self.names.index(name)
-        except ValueError:
-            raise RecordingError(f"device {self.device!r} has no channel {name!r}; it has {', '.join(self.names)}") from None
-        if self.records is not None:
-            return self.records[self.records.dtype.names[j]]
-        return self.values[:, j]
-
-    @property
-    def gaps(self) -> list[tuple[float, float, int]]:
-        """Where the device counter jumps: (t_start_s, t_end_s, missing samples)."""
-        if self.block_samples.size < 2:
-            return []
-        first = self.block_first_index.astype(np.int64)
-        expected = first[:-1] + self.block_samples[:-1]
-        where = np.flatnonzero(first[1:] != expected)
-        ends = np.cumsum(self.block_samples)          # sample position after each block
-        t = self.t_s
-        return [(float(t[ends[i] - 1]), float(t[ends[i]]), int(first[i + 1] - expected[i])) for i in where]
-
-    def __len__(self) -> int:
-        return int(self.t_ns.size)
-
-
-@dataclass
-class CanFrameArrays:
-    """Raw CAN frames of one bus: times, ids, flags, payload lengths and zero-padded payloads (n, 64)."""
-
-    bus: str
-    t_ns: np.ndarray
-    id: np.ndarray
-    flags: np.ndarray
-    dlc: np.ndarray
-    data: np.ndarray
-
-    def __len__(self) -> int:
-        return int(self.t_ns.size)
 
 
 # ---------------------------------------------------------------------------- low-level walking
@@ -160,78 +51,6 @@ def _sample_times(t0s: np.ndarray, periods: np.ndarray, counts: np.ndarray) -> n
         out[pos:pos + n] = np.rint(np.arange(n) * period).astype(np.int64) + t0
         pos += n
     return out
-
-
-# ---------------------------------------------------------------------------- one message's payload
-def decode_payload(cls: Any, payload: bytes | memoryview, what: str = "") -> Any:
-    """A protobuf message of class ``cls`` from ``payload``.
-
-    Raises
-    ------
-    RecordingError
-        The bytes are not a ``cls`` (a damaged message; the text says which kind).
-    """
-    from google.protobuf.message import DecodeError
-
-    try:
-        return cls.FromString(bytes(payload))
-    except (DecodeError, ValueError) as exc:
-        raise RecordingError(f"a {what or cls.DESCRIPTOR.full_name} message does not decode "
-                             f"({type(exc).__name__}: {clip(str(exc))})") from None
-
-
-def _columns(m: Any, what: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """A ``CanFrames`` message's t_ns, ids, flags, dlc columns, each checked to hold ``count`` values."""
-    c = int(m.count)
-    cols = []
-    for name, dt in (("t_ns", L.DT_TIME), ("id", L.DT_ID), ("flags", L.DT_U8), ("dlc", L.DT_U8)):
-        raw = getattr(m, name)
-        if len(raw) != c * dt.itemsize:
-            raise RecordingError(f"{what}: {len(raw)} bytes of {name} for {c} frames")
-        cols.append(np.frombuffer(raw, dt))
-    return cols[0], cols[1], cols[2], cols[3]
-
-
-def parse_can_batch(payload: bytes | memoryview) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bytes]:
-    """A ``CanFrames`` payload as the columns it was written from: t_ns, ids, flags, dlc, data."""
-    from fieldlog.store.schemas.fieldlog_pb2 import CanFrames
-
-    m = decode_payload(CanFrames, payload)
-    t, ids, flags, dlc = _columns(m, "a CanFrames message")
-    return t.copy(), ids.copy(), flags.copy(), dlc.copy(), bytes(m.data)
-
-
-def parse_block_clock(payload: bytes | memoryview) -> tuple[int, float, int, int]:
-    """A ``SignalBlock`` payload's sample clock: (t0_ns, period_ns, first_index, n_samples)."""
-    from fieldlog.store.schemas.fieldlog_pb2 import SignalBlock
-
-    b = decode_payload(SignalBlock, payload)
-    return int(b.t0_ns), float(b.period_ns), int(b.first_index), int(b.n_samples)
-
-
-def parse_marker(payload: bytes | memoryview) -> tuple[int, str, str, str, int]:
-    """A ``Marker`` payload: (t_ns, kind, label, source, end_ns)."""
-    from fieldlog.store.schemas.fieldlog_pb2 import Marker
-
-    m = decode_payload(Marker, payload)
-    return int(m.t_ns), m.kind, m.label, m.source, int(m.end_ns)
-
-
-def _level(m: Any) -> str:
-    from foxglove_schemas_protobuf.Log_pb2 import Log
-
-    try:
-        return Log.Level.Name(m.level).lower()
-    except ValueError:
-        return f"level {int(m.level)}"
-
-
-def parse_log(payload: bytes | memoryview) -> tuple[int, str, str]:
-    """A ``foxglove.Log`` payload: (t_ns, level, message)."""
-    from foxglove_schemas_protobuf.Log_pb2 import Log
-
-    m = decode_payload(Log, payload)
-    return int(m.timestamp.ToNanoseconds()), _level(m), m.message
 
 
 # ---------------------------------------------------------------------------- the Recording
@@ -608,7 +427,7 @@ class Recording:
 
         ch = self.channel(L.can_topic(bus))
         msgs = self._decoded(CanFrames, ch.id, self._payloads([ch.topic])[ch.id])
-        columns = [_columns(m, f"CAN batch {k} of bus {bus!r}") for k, m in enumerate(msgs)]
+        columns = [can_columns(m, f"CAN batch {k} of bus {bus!r}") for k, m in enumerate(msgs)]
         n = sum(m.count for m in msgs)
         t = np.empty(n, np.int64)
         ids = np.empty(n, np.uint32)
@@ -728,7 +547,7 @@ class Recording:
         rows = []
         for m in self._decoded(Log, L.TOPIC_LOG, self._light().get(L.TOPIC_LOG, [])):
             rows.append({"time_s": (m.timestamp.ToNanoseconds() - self.start_ns) / 1e9,
-                         "level": _level(m), "name": m.name, "message": m.message})
+                         "level": log_level(m), "name": m.name, "message": m.message})
         return pd.DataFrame(rows, columns=["time_s", "level", "name", "message"])
 
     def gaps(self) -> list[dict[str, Any]]:
