@@ -130,25 +130,7 @@ class CanPipeline(SourcePipeline):
             raw = {k: v[ok] for k, v in raw.items()}
         if t.size == 0:
             return
-        if self.src.counter is not None:
-            ctr = sig[self.src.counter].astype(np.int64)
-            period = 1e9 / self.src.fs_Hz
-            t_u, last_t = t, self.last_t
-            if self.after_gap and self.last_index is not None:
-                # after a gap the number of counter turns comes from time: use the least delayed
-                # estimates on both sides (a lagging reader stamps frames late, never early)
-                if self.clock.ready:
-                    last_t = int(self.clock.time_of(self.last_index))
-                steps = np.concatenate(([0], np.cumsum((np.diff(ctr) % self.modulo))))
-                t_u = t.copy()
-                t_u[0] = int(np.min(t - steps * period))
-            idx, rep = unwrap_counter(ctr, self.modulo, self.last_raw, self.last_index, t_u, last_t, period,
-                                      trust_time=self.after_gap)
-            self.last_raw, self.last_t = int(ctr[-1]), int(t[-1])
-        else:                                   # no counter: one sample per frame, in arrival order
-            base = -1 if self.last_index is None else self.last_index
-            idx = base + 1 + np.arange(t.size, dtype=np.int64)
-            rep = np.zeros(t.size, bool)
+        idx, rep = self._sample_indices(sig, t)
         prev_last = self.last_index
         self.last_index = int(idx[-1])
         was_gap, self.after_gap = self.after_gap, False
@@ -159,26 +141,9 @@ class CanPipeline(SourcePipeline):
             raw = {k: v[keep] for k, v in raw.items()}
         if idx.size == 0:
             return
-        # sequence gaps (including the step from the previous batch)
-        full = idx if prev_last is None else np.concatenate(([prev_last], idx))
-        jumps = np.flatnonzero(np.diff(full) > 1)
-        for j in jumps:
-            missing = int(full[j + 1] - full[j] - 1)
-            self.sequence_gaps += 1
-            self.samples_missing += missing
-            if not (was_gap and j == 0):          # the transport's gap marker covers this one
-                self._gap_marker(int(full[j]) + 1, missing)
+        self._count_gaps(idx, prev_last, was_gap)
         if self.src.status is not None:
-            st = sig[self.src.status]
-            bad = st != 0
-            self.status_frames += int(bad.sum())
-            changes = np.flatnonzero(np.diff(np.concatenate(([self.last_status], st))) != 0)
-            for j in changes[:8]:
-                v = int(st[j])
-                label = self._choice(self.src.status, v)
-                self.log.log("warning" if v else "info", f"{self.name}: transmitter {self.src.status} = {v}"
-                             f"{f' ({label})' if label else ''} at device sample {int(idx[j])}")
-            self.last_status = int(st[-1])
+            self._note_status(sig[self.src.status], idx)
         cols = [decode_column(sig[ch.signal], raw.get(ch.signal), self.plan.signals[ch.signal], dt, ch.apply,
                               (ch.sign, ch.scale, ch.offset)) for ch, dt in zip(self.src.channels, self._dtypes)]
         self._check_range(idx, cols)
@@ -196,6 +161,53 @@ class CanPipeline(SourcePipeline):
             self.arrivals.append((idx, t))
         self.buffer.add(idx, values)
         self._check_skew()
+
+    def _sample_indices(self, sig: dict[str, np.ndarray], t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Device sample index of every frame (the counter unwrapped across turns and gaps) and which repeat one."""
+        if self.src.counter is not None:
+            ctr = sig[self.src.counter].astype(np.int64)
+            period = 1e9 / self.src.fs_Hz
+            t_u, last_t = t, self.last_t
+            if self.after_gap and self.last_index is not None:
+                # after a gap the number of counter turns comes from time: use the least delayed
+                # estimates on both sides (a lagging reader stamps frames late, never early)
+                if self.clock.ready:
+                    last_t = int(self.clock.time_of(self.last_index))
+                steps = np.concatenate(([0], np.cumsum((np.diff(ctr) % self.modulo))))
+                t_u = t.copy()
+                t_u[0] = int(np.min(t - steps * period))
+            idx, rep = unwrap_counter(ctr, self.modulo, self.last_raw, self.last_index, t_u, last_t, period,
+                                      trust_time=self.after_gap)
+            self.last_raw, self.last_t = int(ctr[-1]), int(t[-1])
+            return idx, rep
+        # no counter: one sample per frame, in arrival order
+        base = -1 if self.last_index is None else self.last_index
+        idx = base + 1 + np.arange(t.size, dtype=np.int64)
+        rep = np.zeros(t.size, bool)
+        return idx, rep
+
+    def _count_gaps(self, idx: np.ndarray, prev_last: int | None, was_gap: bool) -> None:
+        """Count the sequence gaps (including the step from the previous batch) and mark them."""
+        full = idx if prev_last is None else np.concatenate(([prev_last], idx))
+        jumps = np.flatnonzero(np.diff(full) > 1)
+        for j in jumps:
+            missing = int(full[j + 1] - full[j] - 1)
+            self.sequence_gaps += 1
+            self.samples_missing += missing
+            if not (was_gap and j == 0):          # the transport's gap marker covers this one
+                self._gap_marker(int(full[j]) + 1, missing)
+
+    def _note_status(self, st: np.ndarray, idx: np.ndarray) -> None:
+        """Count the frames whose transmitter status is not 0 and log each change (the first 8 of a batch)."""
+        bad = st != 0
+        self.status_frames += int(bad.sum())
+        changes = np.flatnonzero(np.diff(np.concatenate(([self.last_status], st))) != 0)
+        for j in changes[:8]:
+            v = int(st[j])
+            label = self._choice(self.src.status, v)
+            self.log.log("warning" if v else "info", f"{self.name}: transmitter {self.src.status} = {v}"
+                         f"{f' ({label})' if label else ''} at device sample {int(idx[j])}")
+        self.last_status = int(st[-1])
 
     def _choice(self, signal: str, value: int) -> str:
         s = next((x for x in self.msg.signals if x.name == signal), None)
