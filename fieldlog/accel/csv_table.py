@@ -190,27 +190,36 @@ def read(path: str | os.PathLike[str], *, fs_Hz: float | None = None, unit: str 
             raw = df[c].iloc[row] if df is not None else ""
             raise ParseError(f"column {c!r}: {'an empty cell' if not str(raw).strip() else repr(raw)} is not a "
                              "number", path=p, line=line, where=c)
-    # the sample rate
+    fs, t0 = _sample_rate(numeric, time_col, fs_Hz, p, header_line)
+    klipper = ch is not None and [c.lower() for c in ch[1]] == KLIPPER_HEADER
+    if klipper and not unit:
+        notes.append("Klipper's accelerometer CSV (#time,accel_x,accel_y,accel_z): values in mm/s², as Klipper "
+                     "writes them (--unit overrides)")
+    channels = _channels(numeric, accel_cols, unit, klipper, fs, t0, p, notes)
+    return AccelData(path=p, format=FORMAT, channels=channels, notes=notes)
+
+
+def _sample_rate(numeric: dict[str, np.ndarray], time_col: str | None, fs_Hz: float | None, p: str,
+                 header_line: int) -> tuple[float, float]:
+    """(fs_Hz, t0_s): from the time column, checked against ``fs_Hz`` when both are given, else ``fs_Hz``."""
     if time_col is not None:
         fs_t = uniform_rate(numeric[time_col], path=p, where=time_col)
         if fs_Hz is not None:
             if abs(float(fs_Hz) / fs_t - 1) > 0.01:
                 raise ParseError(f"--fs {float(fs_Hz):g} Hz contradicts the time column ({fs_t:.6g} Hz)", path=p,
                                  where=time_col)
-            fs = float(fs_Hz)
-        else:
-            fs = fs_t
-        t0 = float(numeric[time_col][0])
-    elif fs_Hz is not None:
+            return float(fs_Hz), float(numeric[time_col][0])
+        return fs_t, float(numeric[time_col][0])
+    if fs_Hz is not None:
         if not float(fs_Hz) > 0:
             raise ParseError(f"--fs must be positive, got {fs_Hz!r}", path=p)
-        fs, t0 = float(fs_Hz), 0.0
-    else:
-        raise ParseError("no time column (time_s) and no sample rate: give --fs", path=p, line=header_line)
-    klipper = ch is not None and [c.lower() for c in ch[1]] == KLIPPER_HEADER
-    if klipper and not unit:
-        notes.append("Klipper's accelerometer CSV (#time,accel_x,accel_y,accel_z): values in mm/s², as Klipper "
-                     "writes them (--unit overrides)")
+        return float(fs_Hz), 0.0
+    raise ParseError("no time column (time_s) and no sample rate: give --fs", path=p, line=header_line)
+
+
+def _channels(numeric: dict[str, np.ndarray], accel_cols: list[str], unit: str | None, klipper: bool, fs: float,
+              t0: float, p: str, notes: list[str]) -> list[AccelChannel]:
+    """The acceleration channels in m/s², each with its unit (from ``--unit``, its name, or Klipper's mm/s²)."""
     channels = []
     for c in accel_cols:
         u_name = _unit_of(c) or ("mm/s²" if klipper else None)
@@ -224,7 +233,7 @@ def read(path: str | os.PathLike[str], *, fs_Hz: float | None = None, unit: str 
         m = _ACCEL.match(c)
         axis = m.group("axis").lower() if m else guess_axis(c)
         channels.append(AccelChannel(name=c, axis=axis, values=numeric[c] * k, fs_Hz=fs, unit=u, path=p, t0_s=t0))
-    return AccelData(path=p, format=FORMAT, channels=channels, notes=notes)
+    return channels
 
 
 def _read_numeric(p: str, lines: list[str], lay: tuple[int, str, str, bool], ch: tuple[int, list[str]] | None,
