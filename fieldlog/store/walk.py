@@ -247,6 +247,27 @@ class _Group:
                                       f"index after it lists {self.indexed}", self.t0, self.t1))
 
 
+def _read_record(f: Any, start: int, file_size: int) -> tuple[int, bytes, bytes] | None:
+    """The next record at ``start``: (opcode, 9-byte head, body), None at the end of the file.
+
+    Raises EOFError when the file ends inside it; its length is checked against the bytes left
+    before anything is allocated for it.
+    """
+    head = f.read(9)
+    if not head:
+        return None
+    if len(head) < 9:
+        raise EOFError("the file ends inside a record header")
+    op, length = _U8_U64.unpack(head)
+    if length > file_size - start - 9:
+        raise EOFError(f"a record (opcode 0x{op:02x}) claims {length} bytes, more than the "
+                       f"{file_size - start - 9} left in the file")
+    body = f.read(length)
+    if len(body) < length:
+        raise EOFError(f"the file ends inside a record (opcode 0x{op:02x}, {len(body)} of {length} bytes)")
+    return op, head, body
+
+
 def walk(path: str | os.PathLike[str], on_message: Callable[..., None] | None = None,
          want: set[int] | None = None, scan: Scan | None = None, count: bool = True,
          on_metadata: Callable[[str, dict[str, str]], None] | None = None,
@@ -279,18 +300,10 @@ def walk(path: str | os.PathLike[str], on_message: Callable[..., None] | None = 
         try:
             while True:
                 start = f.tell()
-                head = f.read(9)
-                if not head:
+                rec = _read_record(f, start, scan.file_size)
+                if rec is None:
                     break                      # clean end of data without a footer: unfinished file
-                if len(head) < 9:
-                    raise EOFError("the file ends inside a record header")
-                op, length = _U8_U64.unpack(head)
-                if length > scan.file_size - start - 9:
-                    raise EOFError(f"a record (opcode 0x{op:02x}) claims {length} bytes, more than the "
-                                   f"{scan.file_size - start - 9} left in the file")
-                body = f.read(length)
-                if len(body) < length:
-                    raise EOFError(f"the file ends inside a record (opcode 0x{op:02x}, {len(body)} of {length} bytes)")
+                op, head, body = rec
                 if op != _OP_MESSAGE_INDEX and group is not None:
                     group.close(scan)
                     group = None
