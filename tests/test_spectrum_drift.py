@@ -183,3 +183,31 @@ def test_the_tracker_takes_no_line_from_a_step_or_from_noise():
     x2, _ = _drifting(45.0, None)
     assert track_fundamental(x2, FS, 45.0).found_Hz == []
     assert track_fundamental(x2, FS, 45.0, find_lines=False).found_Hz == []
+
+
+def _dip(f0: float, t0: float, dur: float):
+    """A 2 % dip of the speed for ``dur`` s from ``t0`` (raised-cosine edges of min(0.1 s, dur / 2)), then back."""
+    def speed(t):
+        e = min(0.1, dur / 2)
+        up = 0.5 - 0.5 * np.cos(np.pi * np.clip((t - t0) / e, 0, 1))
+        down = 0.5 - 0.5 * np.cos(np.pi * np.clip((t - t0 - dur) / e, 0, 1))
+        return f0 * (1 - 0.02 * (up - down))
+    return speed
+
+
+def test_the_fundamental_is_the_line_with_the_most_power_not_the_tallest_peak():
+    # 480 Hz spread by a 3 % drift over ~60 bins of a 2 s spectrum, beside a steady 432 Hz line of 16 % of its
+    # power whose peak stands higher: the fundamental is the spread line (Parseval: the power under the hump)
+    from fieldlog.spectrum.segmentation import _segment_spectra, _segment_starts
+
+    f0 = 480.0
+    a, f = shovel(f0, lambda t: f0 * (1 + 0.03 * np.sin(2 * np.pi * t / T + 0.7)), snr_dB=10.0, seed=0, engine=False)
+    t = np.arange(a.size) / FS
+    a += 0.4 * X0 * (2 * np.pi * f0) ** 2 * np.cos(2 * np.pi * 432.0 * t + 0.3)
+    L, starts, _ = _segment_starts(a.size, int(2 * FS), None)
+    _, bh = _segment_spectra(a, L, starts, hann=False)
+    fk = np.arange(bh.size) * FS / L
+    assert bh[np.abs(fk - 432) < 2].max() > 1.3 * bh[np.abs(fk - 480) < 16].max()     # the steady line's peak is taller
+    r = run(a)
+    check_truth(r, f)
+    assert any(abs(o.frequency_Hz - 432.0) < 0.1 for o in r.other_tones)

@@ -1,7 +1,9 @@
 """How a record is cut for the analysis: the segment length, the tones to fit, and why.
 
-1. Segments of ``segment_s`` (2 s) give a first run spectrum and the fundamental; they are
-   lengthened to hold 10 periods of it.
+1. Segments of ``segment_s`` (2 s) give a first run spectrum and the fundamental (the line with
+   the most power under its hump in the band searched, not the tallest peak: a drifting motor
+   spreads its line lower than a steady engine order of less power); they are lengthened to hold
+   10 periods of it.
 2. The tones are detected in a spectrum of segments holding 60 periods (capped by the record):
    a tone 10 % from the fundamental then lies 6 bins away, resolved by the Blackman-Harris window.
 3. A tone within 20 % of the fundamental is kept only when it stands beside the fundamental

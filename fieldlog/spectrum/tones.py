@@ -73,10 +73,9 @@ def _floor(P: np.ndarray, K: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return floor, floor * T, floor * T_other
 
 
-def _hump_halfwidth(P: np.ndarray, thr: np.ndarray, k: int, cap: int) -> float:
-    """Bins from the peak ``k`` to where the run spectrum falls below the threshold or 20 dB under
-    the peak (at least 4: the Blackman-Harris main lobe).  A drift widens it; a neighbouring line
-    more than 20 dB down, or beyond a valley, does not."""
+def _hump(P: np.ndarray, thr: np.ndarray, k: int, cap: int) -> tuple[int, int]:
+    """The first and last bin of the hump around the peak ``k``: where the run spectrum stays above the
+    threshold and within 20 dB of the peak, at most ``cap`` bins either side."""
     level = np.maximum(thr, 0.01 * P[k])
     lo = k
     while lo > 0 and k - lo < cap and P[lo - 1] > level[lo - 1]:
@@ -84,7 +83,36 @@ def _hump_halfwidth(P: np.ndarray, thr: np.ndarray, k: int, cap: int) -> float:
     hi = k
     while hi < P.size - 1 and hi - k < cap and P[hi + 1] > level[hi + 1]:
         hi += 1
+    return lo, hi
+
+
+def _hump_halfwidth(P: np.ndarray, thr: np.ndarray, k: int, cap: int) -> float:
+    """Bins from the peak ``k`` to where the run spectrum falls below the threshold or 20 dB under
+    the peak (at least 4: the Blackman-Harris main lobe).  A drift widens it; a neighbouring line
+    more than 20 dB down, or beyond a valley, does not."""
+    lo, hi = _hump(P, thr, k, cap)
     return float(max(4, k - lo, hi - k))
+
+
+def _strongest_line(P: np.ndarray, floor: np.ndarray, thr: np.ndarray, peaks: np.ndarray) -> int:
+    """The peak of the line with the most power: the power over the noise floor under each peak's hump
+    (its bins above the threshold and within 20 dB of it, at least the window's main lobe), then the
+    tallest peak of that hump.
+
+    A motor whose speed drifts spreads its line's power over a hump whose peak is lower than a steady
+    line of less power (Parseval: the power is the sum over the bins, not the tallest bin): a 3 %
+    drift at 480 Hz spreads it over about 60 bins of 0.5 Hz, and an engine order of a tenth of its
+    power then stands higher."""
+    best, best_p, span = int(peaks[np.argmax(P[peaks])]), -1.0, (0, -1)
+    for k in peaks:
+        k = int(k)
+        lo, hi = _hump(P, thr, k, cap=max(8, int(0.1 * k)))
+        lo, hi = min(lo, k - 2), max(hi, k + 2)
+        pw = float(np.sum(P[max(lo, 0):hi + 1] - floor[max(lo, 0):hi + 1]))
+        if pw > best_p:
+            best_p, span = pw, (lo, hi)
+    inside = peaks[(peaks >= span[0]) & (peaks <= span[1])]
+    return int(inside[np.argmax(P[inside])]) if inside.size else best
 
 
 def side_by_side(x: np.ndarray, fs: float, f1_Hz: float, fo_Hz: float, breaks, n_windows: int = 16) -> bool | None:
@@ -163,7 +191,7 @@ def _run_tones(P: np.ndarray, K: int, L: int, fs: float, fmin: float, fmax: floa
             msg += (f"; the strongest tone lies at {ka * df:.1f} Hz, above {fmax:g} Hz (near the anti-alias edge "
                     f"at {ANTI_ALIAS_FRACTION:g} fs, where the DAQ's filter distorts amplitudes): sample faster")
         raise SignalError(msg, where=name)
-    kp = int(inband[np.argmax(P[inband])])
+    kp = _strongest_line(P, floor, thr, inband)
     if near_Hz is not None:
         close = inband[np.abs(inband * df - near_Hz[0]) <= near_Hz[1]]
         if close.size:
