@@ -195,6 +195,19 @@ def _dip(f0: float, t0: float, dur: float):
     return speed
 
 
+def test_a_dip_shorter_than_the_knots_is_inside_the_u95():
+    # 5 Hz with its engine order 0.5 Hz away: the knots cannot be finer than 2 s (the spline would absorb the
+    # order), so a 1 s dip is not followed; its misfit rings to the span's ends, where the run-mean frequency is
+    # read.  Without the end-phase bias the run mean's error was 1.75 u95 here; the estimate is unchanged.
+    f0 = 5.0
+    a, f = shovel(f0, _dip(f0, 7.0, 1.0), snr_dB=30.0, seed=7)
+    r = run(a)
+    assert r.model == "tracked"
+    err = r.frequency_Hz - span_mean(r, f)
+    assert abs(err) <= r.frequency_u95_Hz
+    assert r.frequency_bias_Hz >= 0.5 * abs(err)          # the bias term holds it, not the noise
+
+
 def test_the_fundamental_is_the_line_with_the_most_power_not_the_tallest_peak():
     # 480 Hz spread by a 3 % drift over ~60 bins of a 2 s spectrum, beside a steady 432 Hz line of 16 % of its
     # power whose peak stands higher: the fundamental is the spread line (Parseval: the power under the hump)

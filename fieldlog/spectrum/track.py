@@ -24,7 +24,11 @@ is then followed in time:
    statistical uncertainty is the delta method on the fit's covariance, with the noise level of
    the baseband residual in the passband; the *method's bias* is estimated from the next finer
    model (the squared difference less its variance, when positive; one level finer than the
-   neighbours allow when the chosen level is already their limit) and added in quadrature.
+   neighbours allow when the chosen level is already their limit, fitted jointly and, with the
+   other tones held and re-estimated in turn, by backfitting [5]_) and added in quadrature.  The
+   frequency's bias is at least the phase misfit left at the span's two end samples (an excursion
+   shorter than the knots, a dip of a period or two, makes the spline ring to the ends, where the
+   run mean is read [3]_), when it is significant.
 
 References
 ----------
@@ -36,6 +40,8 @@ References
        Proc. IEEE 80(4), 520-568, 1992.
 .. [4] S. Peleg, B. Porat, "Estimation and classification of polynomial-phase signals",
        IEEE Trans. Inf. Theory 37(2), 422-430, 1991 (phase models fitted by least squares).
+.. [5] T. J. Hastie, R. J. Tibshirani, *Generalized Additive Models*, Chapman & Hall, 1990, ch. 4
+       (backfitting).
 """
 
 from __future__ import annotations
@@ -48,12 +54,13 @@ import numpy as np
 
 from fieldlog.errors import SignalError
 from fieldlog.spectrum._stats import chi2_ppf
+from fieldlog.spectrum.bspline import _Basis, _chol_banded, _chol_solve, _ls_spline
+from fieldlog.spectrum.demod import ATTEN_DB, _response, demodulate, design_lowpass
 
 __all__ = ["Track", "track_fundamental", "PASS_FRACTION", "STOP_FRACTION"]
 
 PASS_FRACTION = 0.1        # passband half-width / f_c: holds +-3 % drift and 2 % steps with margin
 STOP_FRACTION = 0.9        # stopband edge / f_c: the 2nd harmonic (offset f_c) is rejected
-ATTEN_DB = 100.0
 MIN_KNOT_PERIODS = 5.0     # the spline's bandwidth 1 / (2 delta) stays inside the passband
 MAX_BASIS = 512
 _F_LEVEL = 1e-3            # significance of a finer phase model
@@ -95,104 +102,6 @@ class Track:
         return 2 * math.pi * self.f_c_Hz * np.asarray(t_s) + np.interp(t_s, self.t_s, self._psi)
 
     _psi: np.ndarray = field(default=None, repr=False)    # type: ignore[assignment]
-
-
-# --------------------------------------------------------------------------- filter and demodulation
-def design_lowpass(fs_Hz: float, pass_Hz: float, stop_Hz: float, atten_dB: float = ATTEN_DB) -> np.ndarray:
-    """Kaiser-window lowpass FIR (odd length, unit DC gain) with the given passband and stopband edges [2]_.
-
-    Examples
-    --------
-    >>> h = design_lowpass(1000.0, 10.0, 90.0)
-    >>> h.size % 2, round(float(h.sum()), 12)
-    (1, 1.0)
-    """
-    beta = 0.1102 * (atten_dB - 8.7) if atten_dB > 50 else 0.5842 * (atten_dB - 21) ** 0.4 + 0.07886 * (atten_dB - 21)
-    width = 2 * math.pi * (stop_Hz - pass_Hz) / fs_Hz
-    n = int(math.ceil((atten_dB - 7.95) / (2.285 * width))) + 1
-    n += 1 - n % 2
-    cut = 0.5 * (pass_Hz + stop_Hz) / fs_Hz
-    k = np.arange(n) - (n - 1) / 2
-    h = 2 * cut * np.sinc(2 * cut * k) * np.kaiser(n, beta)
-    return h / h.sum()
-
-
-def demodulate(x: np.ndarray, fs_Hz: float, f_c_Hz: float, h: np.ndarray, D: int) -> tuple[np.ndarray, np.ndarray]:
-    """Baseband ``z`` of ``x`` around ``f_c`` (filtered by ``h``, every ``D``-th sample) and its times (s).
-
-    ``z[m] = exp(-j w m D) sum_k h[k] exp(-j w k) x[m D + k]`` (``w = 2 pi f_c / fs``): the record
-    shifted by ``-f_c``, filtered and decimated in one product of strided windows with the taps
-    (numpy; in chunks for long records).  Only outputs whose filter window lies wholly inside
-    ``x`` are returned, trimmed alike at both ends.
-    """
-    x = np.ascontiguousarray(x, dtype=np.float64)
-    N = h.size
-    M = (x.size - N) // D + 1
-    if M < 8:
-        raise SignalError(f"{x.size / fs_Hz:.3g} s hold too few periods of {f_c_Hz:.4g} Hz to follow its "
-                          "frequency in time", where="track")
-    o0 = ((x.size - N) - (M - 1) * D) // 2          # trim both ends alike: the span is centred on the record
-    w = 2 * math.pi * f_c_Hz / fs_Hz
-    hc = h * np.exp(-1j * w * np.arange(N))
-    win = np.lib.stride_tricks.sliding_window_view(x[o0:], N)[::D][:M]
-    z = np.empty(M, complex)
-    step = max(1, int(4_000_000 // N))               # ~32 MB of windows at a time
-    for a in range(0, M, step):
-        z[a:a + step] = np.einsum("ij,j->i", win[a:a + step], hc)
-    m = np.arange(M)
-    z *= np.exp(-1j * w * (o0 + m * D))
-    t = (o0 + m * D + (N - 1) / 2) / fs_Hz
-    return z, t
-
-
-# --------------------------------------------------------------------------- cubic B-splines
-class _Basis:
-    """Uniform cubic B-spline basis on ``[t0, t0 + J delta]`` evaluated at the sample times."""
-
-    def __init__(self, t: np.ndarray, t0: float, delta: float, J: int) -> None:
-        u = (t - t0) / delta
-        i = np.clip(np.floor(u).astype(np.int64), 0, J - 1)
-        u = u - i
-        u2, u3 = u * u, u * u * u
-        self.i = i
-        self.K = J + 3
-        self.delta = delta
-        self.W = np.stack([(1 - u) ** 3 / 6, (3 * u3 - 6 * u2 + 4) / 6, (-3 * u3 + 3 * u2 + 3 * u + 1) / 6, u3 / 6], 1)
-        self.dW = np.stack([-(1 - u) ** 2 / 2, (3 * u2 - 4 * u) / 2, (-3 * u2 + 2 * u + 1) / 2, u2 / 2], 1) / delta
-
-    def eval(self, c: np.ndarray, deriv: bool = False) -> np.ndarray:
-        W = self.dW if deriv else self.W
-        return sum(W[:, p] * c[self.i + p] for p in range(4))
-
-    def gram_banded(self, w: np.ndarray) -> np.ndarray:
-        """``sum_m w_m B_k(t_m) B_l(t_m)`` in upper banded storage (``ab[3 - u, k + u] = G[k, k + u]``)."""
-        K = self.K
-        ab = np.zeros((4, K))
-        for p in range(4):
-            wp = w * self.W[:, p]
-            for q in range(p, 4):
-                v = np.bincount(self.i, weights=wp * self.W[:, q], minlength=K - 3)
-                u = q - p
-                ab[3 - u, p + u:p + u + K - 3] += v          # G[i + p, i + q] for i = 0 .. K - 4
-        return ab
-
-    def project(self, w: np.ndarray) -> np.ndarray:
-        """``sum_m w_m B_k(t_m)`` for every k (w may be complex)."""
-        out = np.zeros(self.K, dtype=np.result_type(w, np.float64))
-        for p in range(4):
-            if np.iscomplexobj(w):
-                out[p:p + self.K - 3] += (np.bincount(self.i, weights=(w.real * self.W[:, p]), minlength=self.K - 3)
-                                          + 1j * np.bincount(self.i, weights=(w.imag * self.W[:, p]),
-                                                             minlength=self.K - 3))
-            else:
-                out[p:p + self.K - 3] += np.bincount(self.i, weights=w * self.W[:, p], minlength=self.K - 3)
-        return out
-
-    def row(self, m: int) -> np.ndarray:
-        """The basis values at sample ``m`` as a dense K-vector."""
-        r = np.zeros(self.K)
-        r[self.i[m]:self.i[m] + 4] = self.W[m]
-        return r
 
 
 # --------------------------------------------------------------------------- the spline-phase fit
@@ -257,58 +166,6 @@ def _normal(b: _Basis, s: np.ndarray, E: np.ndarray, e: np.ndarray | None, c: np
     if q:
         g = np.concatenate([g, [float(np.vdot(col, e).real) for col in cols]])
     return N, g
-
-
-def _chol_banded(ab: np.ndarray) -> tuple[list[float], list[float], list[float], list[float]]:
-    """Cholesky factor ``G = L L^T`` of a symmetric positive-definite matrix of half-bandwidth 3 in upper banded
-    storage (``ab[3 - u, k + u] = G[k, k + u]``): the diagonal of ``L`` and its three sub-diagonals
-    (``L[k + u, k]``), by the banded recurrence in O(K) (numpy has no banded LAPACK call, and scipy.linalg
-    costs a third of a second to import).  Raises :class:`numpy.linalg.LinAlgError` if ``G`` is not positive
-    definite."""
-    K = ab.shape[1]
-    g0, g1, g2, g3 = ab[3].tolist(), ab[2, 1:].tolist(), ab[1, 2:].tolist(), ab[0, 3:].tolist()
-    l0, l1, l2, l3 = [0.0] * K, [0.0] * K, [0.0] * K, [0.0] * K
-    for j in range(K):
-        a1 = l1[j - 1] if j >= 1 else 0.0
-        a2 = l2[j - 2] if j >= 2 else 0.0
-        s = g0[j] - a1 * a1 - a2 * a2 - (l3[j - 3] ** 2 if j >= 3 else 0.0)
-        if not s > 0.0:
-            raise np.linalg.LinAlgError("banded matrix is not positive definite")
-        d = math.sqrt(s)
-        l0[j] = d
-        if j + 1 < K:
-            l1[j] = (g1[j] - (l2[j - 1] * a1 if j >= 1 else 0.0) - (l3[j - 2] * a2 if j >= 2 else 0.0)) / d
-        if j + 2 < K:
-            l2[j] = (g2[j] - (l3[j - 1] * a1 if j >= 1 else 0.0)) / d
-        if j + 3 < K:
-            l3[j] = g3[j] / d
-    return l0, l1, l2, l3
-
-
-def _chol_solve(L: tuple[list[float], list[float], list[float], list[float]], b: np.ndarray) -> np.ndarray:
-    """``G^-1 b`` from :func:`_chol_banded`'s factor (``b``: K, or K x r)."""
-    l0, l1, l2, l3 = L
-    K = len(l0)
-    y = np.array(b, dtype=np.float64, copy=True)
-    for j in range(K):                      # L y = b
-        v = y[j]
-        if j >= 1:
-            v = v - l1[j - 1] * y[j - 1]
-        if j >= 2:
-            v = v - l2[j - 2] * y[j - 2]
-        if j >= 3:
-            v = v - l3[j - 3] * y[j - 3]
-        y[j] = v / l0[j]
-    for j in range(K - 1, -1, -1):          # L^T x = y
-        v = y[j]
-        if j + 1 < K:
-            v = v - l1[j] * y[j + 1]
-        if j + 2 < K:
-            v = v - l2[j] * y[j + 2]
-        if j + 3 < K:
-            v = v - l3[j] * y[j + 3]
-        y[j] = v / l0[j]
-    return y
 
 
 class _Solver:
@@ -400,17 +257,6 @@ def _fit(z: np.ndarray, b: _Basis, tt: np.ndarray, offs: np.ndarray, alpha: np.n
     N, _ = _normal(b, s, E, None, c, tt)
     return _Fit(b, alpha, beta, np.asarray(c, dtype=complex) if q else np.zeros(0, complex), rss, N, converged,
                 offs)
-
-
-def _ls_spline(b: _Basis, *ys: np.ndarray) -> list[np.ndarray]:
-    """Least-squares spline coefficients of sampled curves (the basis keeps its Gram matrix's inverse)."""
-    L = getattr(b, "_ls_chol", None)
-    if L is None:
-        ab = b.gram_banded(np.ones(b.i.size))
-        ab[3] += 1e-12 * float(ab[3].sum()) / b.K
-        L = b._ls_chol = _chol_banded(ab)
-    sol = _chol_solve(L, np.stack([b.project(y) for y in ys], 1))
-    return [sol[:, j] for j in range(len(ys))]
 
 
 def _start(z_f: np.ndarray, b: _Basis) -> tuple[np.ndarray, np.ndarray]:
@@ -567,12 +413,18 @@ def track_fundamental(x: np.ndarray, fs_Hz: float, f_c_Hz: float, others_Hz: Seq
             chosen = i
     fit = fits[chosen]
     finer = fits[chosen + 1] if chosen + 1 < len(fits) else None
+    checks: list[_Fit] = []
     if finer is None and 2 * fit.basis.K <= min(MAX_BASIS, M // 4):
         # the chosen level is the finest the neighbours allow: the bias is still judged against one finer
-        # (its bandwidth reaches the nearest tone, which is fitted jointly: a check, not an estimate)
+        # (its bandwidth reaches the nearest tone, which is fitted jointly: a check, not an estimate) ...
         J2 = 2 * (fit.basis.K - 3)
         b2 = _Basis(t, float(t[0]), T / J2, J2)
         finer = _fit(z, b2, tt, fit.offs, *_refine(fit, b2), np.array(fit.c, dtype=complex).copy())
+        if fit.offs.size and b2.delta >= MIN_KNOT_PERIODS / f_c and any(abs(d) * b2.delta < 1.0 for d in fit.offs):
+            # ... and, where the nearest tone is what holds the knots back, against the fundamental alone at the
+            # finer knots with the other tones held (backfitting): a short excursion the coarse knots cannot
+            # follow biases the other tones' joint estimate, whose error beats through the whole span
+            checks.append(_backfit(z, b2, tt, fit))
     b = fit.basis
     e = z - _model(b, fit.alpha, fit.beta, _E(tt, fit.offs), fit.c)[1]
     f_t = f_c + b.eval(fit.beta, deriv=True) / (2 * math.pi)
@@ -581,13 +433,16 @@ def track_fundamental(x: np.ndarray, fs_Hz: float, f_c_Hz: float, others_Hz: Seq
     est, grads = _estimates(fit, t, f_c, sol, s2)
     std = {k: math.sqrt(max(s2 / 2 * sol.quad(g), 0.0)) for k, g in grads.items()}
     bias = {k: 0.0 for k in est}
-    if finer is not None:
-        sol2 = _Solver(finer.N, finer.basis.K)
-        est2, grads2 = _estimates(finer, t, f_c, sol2, s2)
+    for other in ([finer] if finer is not None else []) + checks:
+        sol2 = _Solver(other.N, other.basis.K)
+        est2, grads2 = _estimates(other, t, f_c, sol2, s2)
         for k in est:
             v2 = s2 / 2 * sol2.quad(grads2[k])
             d2 = (est[k] - est2[k]) ** 2 - max(v2 - std[k] ** 2, 0.0)
-            bias[k] = math.sqrt(d2) if d2 > 0 else 0.0
+            bias[k] = max(bias[k], math.sqrt(d2) if d2 > 0 else 0.0)
+    # an excursion shorter than the knots (a one-period dip) leaves a misfit that rings to the span's ends, where the
+    # run-mean frequency is read: the larger of the two bias estimates is taken
+    bias["f"] = max(bias["f"], _end_misfit_Hz(fit, z, tt, sol, s2, T))
     a_t = b.eval(fit.alpha)
     psi = b.eval(fit.beta)
     f_t = f_c + b.eval(fit.beta, deriv=True) / (2 * math.pi)
@@ -674,11 +529,55 @@ def _steady_line(e: np.ndarray, tt: np.ndarray, d0: float, T: float, parts: int 
     return d if a.min() >= 0.3 * a.max() else None
 
 
-def _response(h: np.ndarray, fs: float, n: int = 8192) -> tuple[np.ndarray, np.ndarray]:
-    """Power response of the symmetric FIR ``h`` on a grid 0 .. fs/2 (for long filters)."""
-    H = np.fft.rfft(h, max(n, 4 * h.size))
-    f = np.fft.rfftfreq(max(n, 4 * h.size), 1.0 / fs)
-    return f, np.abs(H) ** 2
+def _backfit(z: np.ndarray, b: _Basis, tt: np.ndarray, fit: _Fit, rounds: int = 2) -> _Fit:
+    """The fundamental alone on the basis ``b``, the other tones of ``fit`` held at their frequencies and
+    re-estimated in turn (backfitting [5]_): each round fits the fundamental to
+    the record less the tones, then the tones' amplitudes to the record less the fundamental."""
+    E = _E(tt, fit.offs)
+    c = np.array(fit.c, dtype=complex)
+    a0, p0 = _refine(fit, b)
+    none = np.zeros(0)
+    out = fit
+    for _ in range(rounds):
+        out = _fit(z - E @ c, b, tt, none, a0, p0, np.zeros(0, complex))
+        s = _model(b, out.alpha, out.beta, E[:, :0], np.zeros(0, complex))[0]
+        c = np.linalg.lstsq(E, z - s, rcond=None)[0]
+        a0, p0 = out.alpha, out.beta
+    return out
+
+
+_END_LEVEL = 1e-3          # significance of the phase misfit at the span's ends
+
+
+def _end_misfit_Hz(fit: _Fit, z: np.ndarray, tt: np.ndarray, sol: "_Solver", s2: float, T: float) -> float:
+    """The bias of the run-mean frequency from the phase misfit at the span's two end samples, Hz (0 when not
+    significant).
+
+    The run-mean frequency is the spline phase's advance between the span's ends.  The error of a
+    least-squares fit at a sample is that sample's residual less its noise, so the data's phase
+    relative to the fitted fundamental at the two end samples, ``angle(1 + e / s)``, measures the end
+    phases' errors: an excursion the knots cannot follow (a dip of one period) makes the spline ring,
+    and the ringing reaches the ends although the phase lag the dip leaves is steady (the total phase
+    does not forget it; Boashash 1992, the phase's advance as the mean of the instantaneous
+    frequency).  The difference of the two, squared less its noise variance (the sample's phase noise
+    ``s2 / 2 / |s|^2`` less the fit's variance there), counts when it exceeds the noise at level
+    ``_END_LEVEL``."""
+    b = fit.basis
+    s, m = _model(b, fit.alpha, fit.beta, _E(tt, fit.offs), fit.c)
+    K = b.K
+    p = 2 * K + fit.N.D.shape[0]
+    d, v = [], 0.0
+    for i in (0, z.size - 1):
+        if not abs(s[i]) > 0:
+            return 0.0
+        d.append(float(np.angle(1.0 + (z[i] - m[i]) / s[i])))
+        g = np.zeros(p)
+        g[K:2 * K] = b.row(i)
+        v += max(s2 / 2 * (1.0 / abs(s[i]) ** 2 - sol.quad(g)), 0.0)
+    d2 = (d[1] - d[0]) ** 2
+    if not v > 0 or not d2 > chi2_ppf(1.0 - _END_LEVEL, 1) * v:
+        return 0.0
+    return math.sqrt(d2 - v) / (2 * math.pi * T)
 
 
 def _E(tt: np.ndarray, offs: np.ndarray) -> np.ndarray:
