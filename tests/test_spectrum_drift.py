@@ -224,3 +224,20 @@ def test_the_fundamental_is_the_line_with_the_most_power_not_the_tallest_peak():
     r = run(a)
     check_truth(r, f)
     assert any(abs(o.frequency_Hz - 432.0) < 0.1 for o in r.other_tones)
+
+
+def test_two_lines_side_by_side_are_judged_only_from_four_windows():
+    # two windows of a 20 s record cannot show a pair "throughout": the horn of a slow 3 % drift at 212 Hz, where
+    # the speed lingers, shows a ripple 0.45 Hz beside its peak in the one window that holds it, and was once
+    # taken for a second tone (segments of 5.6 s, the knots held to 2.2 s, errors of 500 u95 in the grid)
+    from fieldlog.spectrum.tones import side_by_side
+
+    fs = 1024.0
+    rng = np.random.default_rng(9)
+
+    def pair(T_s):
+        t = np.arange(int(T_s * fs)) / fs
+        return np.cos(2 * np.pi * 212.0 * t) + 0.5 * np.cos(2 * np.pi * 212.45 * t + 1.0) + rng.normal(0, 0.01, t.size)
+
+    assert side_by_side(pair(20.0), fs, 212.0, 212.45, None) is None          # 2 windows of 8.9 s: undecided
+    assert side_by_side(pair(40.0), fs, 212.0, 212.45, None) is True          # 4 windows: two lines throughout

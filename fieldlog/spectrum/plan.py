@@ -7,8 +7,9 @@
 2. The tones are detected in a spectrum of segments holding 60 periods (capped by the record):
    a tone 10 % from the fundamental then lies 6 bins away, resolved by the Blackman-Harris window.
 3. A tone within 20 % of the fundamental is kept only when it stands beside the fundamental
-   throughout (:func:`~fieldlog.spectrum.tones.side_by_side`): the hump of a drifting motor is
-   one tone, not two.
+   throughout (:func:`~fieldlog.spectrum.tones.side_by_side`, in four windows at least): the hump
+   of a drifting motor is one tone, not two.  A peak inside the hump that the record is too short
+   to watch so is part of the fundamental; one beside it, a line when a 6 dB valley parts them.
 4. The fitted segments are long enough to hold such a neighbour 8 bins away (separate peaks, a
    well-posed joint fit), and short enough that the record holds three of them (the
    stationarity test needs several); where it cannot have both, 2.5 bins and four segments.
@@ -144,8 +145,9 @@ def plan_segments(x: np.ndarray, fs: float, segment_s: float | None, breaks: Seq
             break
         if inside or abs(fo - f1) <= NEAR_FRACTION * f1:
             verdict = side_by_side(x, fs, f1, fo, breaks)
-            if verdict is None:               # too short to watch: a clear valley (6 dB) makes it a line
-                verdict = _valley_ok(P_det, run, fo * L_run / fs, 4.0)
+            if verdict is None:               # too short to watch: a clear valley (6 dB) makes a line beside the
+                # hump a line; a peak inside the hump stays part of the drifting fundamental
+                verdict = False if inside else _valley_ok(P_det, run, fo * L_run / fs, 4.0)
             if not verdict:
                 if verdict is False:
                     where = "within 5 %" if abs(fo - f1) <= 0.05 * f1 else f"{100 * abs(fo / f1 - 1):.0f} % from"

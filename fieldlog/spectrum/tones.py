@@ -15,6 +15,7 @@ from fieldlog.spectrum.segmentation import _segment_spectra, _segment_starts
 
 _PFA = 1e-3                       # false-alarm probability of the fundamental / a harmonic, per spectrum
 _PFA_OTHER = 1e-6                 # ... of an "other tone": naming a noise peak an engine order is worse
+MIN_WINDOWS = 4                   # side_by_side decides only from this many windows
 
 
 @dataclass
@@ -125,14 +126,16 @@ def side_by_side(x: np.ndarray, fs: float, f1_Hz: float, fo_Hz: float, breaks, n
     one at ``fo`` (+-1 bin) and another at least 3 bins from it on the fundamental's side, each
     above the Hann window's sidelobes (-26 dB under the window's largest) and 3 dB over the valley
     between them.  A line is there when at least half of the windows show the pair.  Returns None
-    when fewer than two windows fit in the record (undecided).
+    when fewer than four windows fit in the record (undecided: one or two windows cannot show a
+    pair *throughout*, and the horn of a slow sinusoidal drift, where the speed lingers, shows a
+    ripple beside its peak in the one window that holds it).
     """
     sep = abs(fo_Hz - f1_Hz)
     if not sep > 0:
         return False
     Lw = int(math.ceil(max(4.0 / sep, 10.0 / f1_Hz) * fs))
     Lw, starts, _ = _segment_starts(x.size, Lw, breaks)
-    if starts.size < 2 or Lw > x.size:
+    if starts.size < MIN_WINDOWS or Lw > x.size:
         return None
     if starts.size > n_windows:
         starts = starts[np.linspace(0, starts.size - 1, n_windows).round().astype(int)]
