@@ -1,6 +1,6 @@
 """Coverage of the spectrum estimator's 95 % intervals in the cells that failed before, with enough trials.
 
-Run: ``nice python benchmarks/bench_spectrum_coverage.py [--trials 200] [--workers 2] [--set failed|5hz|sin3|480]
+Run: ``nice python benchmarks/bench_spectrum_coverage.py [--trials 200] [--workers 2] [--set failed|5hz|sin3|480|middle]
 [--cases 5:sin3:30,...]``.
 
 The signals, the truth and the columns are those of ``benchmarks/bench_spectrum.py`` (its module text
@@ -28,6 +28,8 @@ SETS = {
     "5hz": [(5.0, d, s) for d in B.DRIFTS for s in (0.0, 30.0)],
     "sin3": [(f, "sin3", 30.0) for f in (45.0, 97.0, 212.0, 480.0)],
     "480": [(480.0, d, 0.0) for d in B.DRIFTS],
+    # item 1's drifts the failed set does not hold, at the middle tones (a quick look: --trials 60)
+    "middle": [(f, d, 10.0) for d in ("lin2", "sin1", "step2") for f in (45.0, 97.0, 212.0)],
 }
 # the most telling first (the cells print as they finish)
 SETS["failed"] = [(5.0, "sin3", 30.0), (97.0, "sin3", 30.0), (212.0, "sin3", 30.0), (480.0, "none", 0.0),
