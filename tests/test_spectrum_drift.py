@@ -144,6 +144,19 @@ def test_verify_searches_around_its_target():
         assert S.estimate_vibration(a, FS, expected_Hz=45.05).frequency_Hz == pytest.approx(45.0, abs=1e-3)
 
 
+def test_the_target_names_the_vibrators_line_beside_a_stronger_one_in_its_band():
+    # 45.05 Hz at 0.5 mm (40 m/s^2) and an engine line of 60 m/s^2 at 36.7 Hz, inside the target's band
+    # (30-67.6 Hz): without a target the stronger line is the fundamental; with one, the vibrator's line
+    t = np.arange(int(10 * FS)) / FS
+    A = 0.5e-3 * (2 * np.pi * 45.05) ** 2
+    a = A * np.cos(2 * np.pi * 45.05 * t) + 60.0 * np.cos(2 * np.pi * 36.7 * t + 0.3)
+    a += np.random.default_rng(10).normal(0, 2.0, t.size)
+    r = run(a, expected_Hz=45.05)
+    assert r.frequency_Hz == pytest.approx(45.05, abs=1e-3) and r.displacement_amplitude_mm == pytest.approx(0.5, rel=0.01)
+    assert any(abs(o.frequency_Hz - 36.7) < 0.01 for o in r.other_tones)
+    assert run(a).frequency_Hz == pytest.approx(36.7, abs=1e-3)
+
+
 def _drifting(f0: float, line_Hz: float | None, seed: int = 3, d: float = 0.03):
     """A drifting fundamental (3 % slow sinusoid) and, optionally, a steady line the tracker is not told of."""
     rng = np.random.default_rng(seed)

@@ -145,7 +145,7 @@ def estimate_vibration(acceleration_m_s2: np.ndarray, fs_Hz: float, *, segment_s
     tol_source = SENSITIVITY_TOLERANCE_SOURCE if sensitivity_tolerance_percent is None else "given"
     wide = default_band(fs, None, fmin_Hz, fmax_Hz)            # harmonics and other tones: the whole band
     plan = plan_segments(x, fs, segment_s, breaks, fmin, fmax, max_harmonics, max_other_tones, name,
-                         wide_Hz=(min(wide[0], fmin), max(wide[1], fmax)))
+                         wide_Hz=(min(wide[0], fmin), max(wide[1], fmax)), target_Hz=expected_Hz)
     notes.extend(plan.notes)
     notes.extend(plan.run.notes)
     if plan.f1_Hz > ANTI_ALIAS_FRACTION * fs:

@@ -2,8 +2,9 @@
 
 1. Segments of ``segment_s`` (2 s) give a first run spectrum and the fundamental (the line with
    the most power under its hump in the band searched, not the tallest peak: a drifting motor
-   spreads its line lower than a steady engine order of less power); they are lengthened to hold
-   10 periods of it.
+   spreads its line lower than a steady engine order of less power; with a target, the line
+   nearest it among those of at least a tenth of that power); they are lengthened to hold 10
+   periods of it.
 2. The tones are detected in a spectrum of segments holding 60 periods (capped by the record):
    a tone 10 % from the fundamental then lies 6 bins away, resolved by the Blackman-Harris window.
 3. A tone within 20 % of the fundamental is kept only when it stands beside the fundamental
@@ -91,11 +92,11 @@ def _valley_ok(P: np.ndarray, run: _RunTones, k: float, ratio: float) -> bool:
 
 def plan_segments(x: np.ndarray, fs: float, segment_s: float | None, breaks: Sequence[int] | None, fmin: float,
                   fmax: float, max_harmonics: int, max_other: int, name: str,
-                  wide_Hz: tuple[float, float] | None = None) -> Plan:
+                  wide_Hz: tuple[float, float] | None = None, target_Hz: float | None = None) -> Plan:
     """Choose the segments and the tones of one axis (see the module's text).
 
     ``fmin``-``fmax`` is where the fundamental is sought; ``wide_Hz`` where harmonics and other
-    tones are (default the same).
+    tones are (default the same); ``target_Hz`` (the user's target) names the fundamental's line.
 
     Raises
     ------
@@ -109,7 +110,8 @@ def plan_segments(x: np.ndarray, fs: float, segment_s: float | None, breaks: Seq
     L0 = L_req
     for _attempt in range(3):
         L, starts, hann, bh, seg_notes = _spectra(x, L_req, breaks)
-        run = _run_tones(bh, starts.size, L, fs, fmin, fmax, max_harmonics, max_other, name, wide_Hz=wide_Hz)
+        run = _run_tones(bh, starts.size, L, fs, fmin, fmax, max_harmonics, max_other, name, wide_Hz=wide_Hz,
+                         target_Hz=target_Hz)
         f1 = run.k1 * fs / L
         total = f1 * x.size / fs
         if total < MIN_PERIODS:

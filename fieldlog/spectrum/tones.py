@@ -16,6 +16,7 @@ from fieldlog.spectrum.segmentation import _segment_spectra, _segment_starts
 _PFA = 1e-3                       # false-alarm probability of the fundamental / a harmonic, per spectrum
 _PFA_OTHER = 1e-6                 # ... of an "other tone": naming a noise peak an engine order is worse
 MIN_WINDOWS = 4                   # side_by_side decides only from this many windows
+TARGET_POWER_FRACTION = 0.1       # a line the target can name: at least this share of the band's strongest
 
 
 @dataclass
@@ -95,25 +96,34 @@ def _hump_halfwidth(P: np.ndarray, thr: np.ndarray, k: int, cap: int) -> float:
     return float(max(4, k - lo, hi - k))
 
 
-def _strongest_line(P: np.ndarray, floor: np.ndarray, thr: np.ndarray, peaks: np.ndarray) -> int:
-    """The peak of the line with the most power: the power over the noise floor under each peak's hump
-    (its bins above the threshold and within 20 dB of it, at least the window's main lobe), then the
-    tallest peak of that hump.
+def _strongest_line(P: np.ndarray, floor: np.ndarray, thr: np.ndarray, peaks: np.ndarray,
+                    target_k: float | None = None) -> int:
+    """The peak of the fundamental's line: the line with the most power (the power over the noise floor
+    under each peak's hump: its bins above the threshold and within 20 dB of it, at least the window's
+    main lobe), then the tallest peak of that hump.  With a target (bin ``target_k``: the frequency the
+    user tunes to), the line nearest it among those with at least ``TARGET_POWER_FRACTION`` of the
+    strongest's power: the target names the vibrator's line, and a stronger engine order beside it in
+    the band is not the vibrator.
 
     A motor whose speed drifts spreads its line's power over a hump whose peak is lower than a steady
     line of less power (Parseval: the power is the sum over the bins, not the tallest bin): a 3 %
     drift at 480 Hz spreads it over about 60 bins of 0.5 Hz, and an engine order of a tenth of its
     power then stands higher."""
-    best, best_p, span = int(peaks[np.argmax(P[peaks])]), -1.0, (0, -1)
+    lines = []
     for k in peaks:
         k = int(k)
         lo, hi = _hump(P, thr, k, cap=max(8, int(0.1 * k)))
-        lo, hi = min(lo, k - 2), max(hi, k + 2)
-        pw = float(np.sum(P[max(lo, 0):hi + 1] - floor[max(lo, 0):hi + 1]))
-        if pw > best_p:
-            best_p, span = pw, (lo, hi)
-    inside = peaks[(peaks >= span[0]) & (peaks <= span[1])]
-    return int(inside[np.argmax(P[inside])]) if inside.size else best
+        lo, hi = max(min(lo, k - 2), 0), max(hi, k + 2)
+        lines.append((float(np.sum(P[lo:hi + 1] - floor[lo:hi + 1])), lo, hi))
+    top = max(pw for pw, _, _ in lines)
+    if target_k is None:
+        _, lo, hi = max(lines)
+    else:
+        def dist(line):
+            return max(line[1] - target_k, target_k - line[2], 0.0)
+        _, lo, hi = min((ln for ln in lines if ln[0] >= TARGET_POWER_FRACTION * top), key=lambda ln: (dist(ln), -ln[0]))
+    inside = peaks[(peaks >= lo) & (peaks <= hi)]
+    return int(inside[np.argmax(P[inside])]) if inside.size else int(peaks[np.argmax(P[peaks])])
 
 
 def side_by_side(x: np.ndarray, fs: float, f1_Hz: float, fo_Hz: float, breaks, n_windows: int = 16) -> bool | None:
@@ -165,13 +175,14 @@ def side_by_side(x: np.ndarray, fs: float, f1_Hz: float, fo_Hz: float, breaks, n
 
 def _run_tones(P: np.ndarray, K: int, L: int, fs: float, fmin: float, fmax: float, max_harmonics: int,
                max_other: int, name: str, near_Hz: tuple[float, float] | None = None,
-               wide_Hz: tuple[float, float] | None = None) -> _RunTones:
+               wide_Hz: tuple[float, float] | None = None, target_Hz: float | None = None) -> _RunTones:
     """The run-level tones of the averaged spectrum ``P`` (see the module's text).
 
     The fundamental is sought in ``fmin``-``fmax``; harmonics and other tones in ``wide_Hz`` (default
     the same band): a narrow band around a target chooses the fundamental, not what else is fitted.
     ``near_Hz = (f, tol)``: the fundamental is the strongest peak within ``tol`` of ``f`` (a finer
-    spectrum of the same line)."""
+    spectrum of the same line); ``target_Hz``: the line the user's target names
+    (:func:`_strongest_line`)."""
     notes: list[str] = []
     df = fs / L
     floor, thr, thr_other = _floor(P, K)
@@ -194,7 +205,7 @@ def _run_tones(P: np.ndarray, K: int, L: int, fs: float, fmin: float, fmax: floa
             msg += (f"; the strongest tone lies at {ka * df:.1f} Hz, above {fmax:g} Hz (near the anti-alias edge "
                     f"at {ANTI_ALIAS_FRACTION:g} fs, where the DAQ's filter distorts amplitudes): sample faster")
         raise SignalError(msg, where=name)
-    kp = _strongest_line(P, floor, thr, inband)
+    kp = _strongest_line(P, floor, thr, inband, None if target_Hz is None else target_Hz / df)
     if near_Hz is not None:
         close = inband[np.abs(inband * df - near_Hz[0]) <= near_Hz[1]]
         if close.size:
@@ -204,7 +215,7 @@ def _run_tones(P: np.ndarray, K: int, L: int, fs: float, fmin: float, fmax: floa
         notes.append(f"a stronger tone at {ka * df:.1f} Hz lies above {fmax:g} Hz (near the anti-alias edge, "
                      f"> {ANTI_ALIAS_FRACTION:g} fs) and was not analysed")
     # the strongest peak may be a harmonic of a weaker fundamental (a strongly distorted vibration)
-    for _ in range(0 if near_Hz is not None else 3):
+    for _ in range(0 if near_Hz is not None or target_Hz is not None else 3):
         moved = False
         for d in (3, 2):
             target = kp / d
