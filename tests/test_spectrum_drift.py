@@ -144,6 +144,19 @@ def test_verify_searches_around_its_target():
         assert S.estimate_vibration(a, FS, expected_Hz=45.05).frequency_Hz == pytest.approx(45.0, abs=1e-3)
 
 
+def test_the_target_names_the_vibrators_line_beside_a_stronger_one_in_its_band():
+    # 45.05 Hz at 0.5 mm (40 m/s^2) and an engine line of 60 m/s^2 at 36.7 Hz, inside the target's band
+    # (30-67.6 Hz): without a target the stronger line is the fundamental; with one, the vibrator's line
+    t = np.arange(int(10 * FS)) / FS
+    A = 0.5e-3 * (2 * np.pi * 45.05) ** 2
+    a = A * np.cos(2 * np.pi * 45.05 * t) + 60.0 * np.cos(2 * np.pi * 36.7 * t + 0.3)
+    a += np.random.default_rng(10).normal(0, 2.0, t.size)
+    r = run(a, expected_Hz=45.05)
+    assert r.frequency_Hz == pytest.approx(45.05, abs=1e-3) and r.displacement_amplitude_mm == pytest.approx(0.5, rel=0.01)
+    assert any(abs(o.frequency_Hz - 36.7) < 0.01 for o in r.other_tones)
+    assert run(a).frequency_Hz == pytest.approx(36.7, abs=1e-3)
+
+
 def _drifting(f0: float, line_Hz: float | None, seed: int = 3, d: float = 0.03):
     """A drifting fundamental (3 % slow sinusoid) and, optionally, a steady line the tracker is not told of."""
     rng = np.random.default_rng(seed)
@@ -183,3 +196,61 @@ def test_the_tracker_takes_no_line_from_a_step_or_from_noise():
     x2, _ = _drifting(45.0, None)
     assert track_fundamental(x2, FS, 45.0).found_Hz == []
     assert track_fundamental(x2, FS, 45.0, find_lines=False).found_Hz == []
+
+
+def _dip(f0: float, t0: float, dur: float):
+    """A 2 % dip of the speed for ``dur`` s from ``t0`` (raised-cosine edges of min(0.1 s, dur / 2)), then back."""
+    def speed(t):
+        e = min(0.1, dur / 2)
+        up = 0.5 - 0.5 * np.cos(np.pi * np.clip((t - t0) / e, 0, 1))
+        down = 0.5 - 0.5 * np.cos(np.pi * np.clip((t - t0 - dur) / e, 0, 1))
+        return f0 * (1 - 0.02 * (up - down))
+    return speed
+
+
+def test_a_dip_shorter_than_the_knots_is_inside_the_u95():
+    # 5 Hz with its engine order 0.5 Hz away: the knots cannot be finer than 2 s (the spline would absorb the
+    # order), so a 1 s dip is not followed; its misfit rings to the span's ends, where the run-mean frequency is
+    # read.  Without the end-phase bias the run mean's error was 1.75 u95 here; the estimate is unchanged.
+    f0 = 5.0
+    a, f = shovel(f0, _dip(f0, 7.0, 1.0), snr_dB=30.0, seed=7)
+    r = run(a)
+    assert r.model == "tracked"
+    err = r.frequency_Hz - span_mean(r, f)
+    assert abs(err) <= r.frequency_u95_Hz
+    assert r.frequency_bias_Hz >= 0.5 * abs(err)          # the bias term holds it, not the noise
+
+
+def test_the_fundamental_is_the_line_with_the_most_power_not_the_tallest_peak():
+    # 480 Hz spread by a 3 % drift over ~60 bins of a 2 s spectrum, beside a steady 432 Hz line of 16 % of its
+    # power whose peak stands higher: the fundamental is the spread line (Parseval: the power under the hump)
+    from fieldlog.spectrum.segmentation import _segment_spectra, _segment_starts
+
+    f0 = 480.0
+    a, f = shovel(f0, lambda t: f0 * (1 + 0.03 * np.sin(2 * np.pi * t / T + 0.7)), snr_dB=10.0, seed=0, engine=False)
+    t = np.arange(a.size) / FS
+    a += 0.4 * X0 * (2 * np.pi * f0) ** 2 * np.cos(2 * np.pi * 432.0 * t + 0.3)
+    L, starts, _ = _segment_starts(a.size, int(2 * FS), None)
+    _, bh = _segment_spectra(a, L, starts, hann=False)
+    fk = np.arange(bh.size) * FS / L
+    assert bh[np.abs(fk - 432) < 2].max() > 1.3 * bh[np.abs(fk - 480) < 16].max()     # the steady line's peak is taller
+    r = run(a)
+    check_truth(r, f)
+    assert any(abs(o.frequency_Hz - 432.0) < 0.1 for o in r.other_tones)
+
+
+def test_two_lines_side_by_side_are_judged_only_from_four_windows():
+    # two windows of a 20 s record cannot show a pair "throughout": the horn of a slow 3 % drift at 212 Hz, where
+    # the speed lingers, shows a ripple 0.45 Hz beside its peak in the one window that holds it, and was once
+    # taken for a second tone (segments of 5.6 s, the knots held to 2.2 s, errors of 500 u95 in the grid)
+    from fieldlog.spectrum.tones import side_by_side
+
+    fs = 1024.0
+    rng = np.random.default_rng(9)
+
+    def pair(T_s):
+        t = np.arange(int(T_s * fs)) / fs
+        return np.cos(2 * np.pi * 212.0 * t) + 0.5 * np.cos(2 * np.pi * 212.45 * t + 1.0) + rng.normal(0, 0.01, t.size)
+
+    assert side_by_side(pair(20.0), fs, 212.0, 212.45, None) is None          # 2 windows of 8.9 s: undecided
+    assert side_by_side(pair(40.0), fs, 212.0, 212.45, None) is True          # 4 windows: two lines throughout
