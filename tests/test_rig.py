@@ -212,7 +212,10 @@ def test_daq_and_gnss_ptys():
     wait_until(lambda: d.opens and g.opens)
     with rig:
         assert rig.wait(10)
-        wait_until(lambda: rig.pending("daq") == 0 and rig.pending("gnss") == 0)   # the readers have it all
+        # the readers have it all: every byte handed to the ptys (pending alone can read 0 while the last
+        # bytes are still in the kernel's buffers on a loaded machine)
+        wait_until(lambda: rig.pending("daq") == rig.pending("gnss") == 0
+                   and len(d.buf) >= rig.written("daq") and len(g.buf) >= rig.written("gnss"))
         d.stop.set(), g.stop.set()
         d.join(2), g.join(2)
     frames, junk, bad = parse_daq(bytes(d.buf))
@@ -251,7 +254,7 @@ def test_bit_errors_and_garbage_are_rejected_and_counted():
     wait_until(lambda: d.opens)
     with rig:
         assert rig.wait(10)
-        wait_until(lambda: rig.pending("daq") == 0)           # the reader has it all
+        wait_until(lambda: rig.pending("daq") == 0 and len(d.buf) >= rig.written("daq"))   # every byte handed to the pty
         d.stop.set()
         d.join(2)
     frames, junk, bad = parse_daq(bytes(d.buf))
@@ -283,7 +286,7 @@ def test_unplug_closes_and_reopens_the_pty():
     wait_until(lambda: d.opens)
     with rig:
         assert rig.wait(10)
-        wait_until(lambda: rig.pending("daq") == 0)           # the reader has it all
+        wait_until(lambda: rig.pending("daq") == 0 and len(d.buf) >= rig.written("daq"))   # every byte handed to the pty
         d.stop.set()
         d.join(2)
     assert d.errors >= 1 and d.opens >= 2                   # the read failed, the link came back

@@ -381,6 +381,17 @@ class EmulatedRig(DeviceSends):
             raise FieldlogError(f"no pseudo-terminal {port!r}; the rig has {', '.join(self._ptys)}", where="rig")
         return self._ptys[port].pending
 
+    def written(self, port: str) -> int:
+        """Bytes handed to the pseudo-terminal ``port`` so far.
+
+        ``pending`` can read 0 while the last of them still sit in the kernel's buffers behind the
+        reader's side (a loaded machine delays moving them there): a reader that must have
+        everything waits until it has read this many bytes (as many as were written, without an unplug).
+        """
+        if port not in self._ptys:
+            raise FieldlogError(f"no pseudo-terminal {port!r}; the rig has {', '.join(self._ptys)}", where="rig")
+        return self._ptys[port].written_bytes
+
     @property
     def tty_paths(self) -> dict[str, str | None]:
         """The current ``/dev/pts/N`` behind each pty link."""
