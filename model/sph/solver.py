@@ -246,6 +246,12 @@ class Stepper:
         self.drho = np.zeros(n)
         self.react = np.zeros((n, nbody, 3))
         self.capb = np.zeros((n, nbody))
+        self.touch = np.zeros(n, dtype=np.bool_)
+        # the pair passes' accumulators, one per block of particles: as many blocks as numba may have
+        # threads, whatever number a run uses, so the sums (and the state) do not depend on it
+        nblk = max(1, int(numba.config.NUMBA_NUM_THREADS))
+        self.acc_r = np.zeros((nblk, n, loops.N_ACC))
+        self.acc_f = np.zeros((nblk, n, 2))
         self.nrm = np.zeros((n, nbody, 2))
         self.fstep = np.zeros((nbody, 3))
         self.pk = np.zeros((n, 8))
@@ -302,8 +308,9 @@ class Stepper:
                               self.rects, self.rect_start, self.body_mu, self.cell_of, self.start, self.order,
                               self.ncx, self.ncy, self.vl, self.vl_n, self.xref, self.nbr, self.nbr_n, self.nbr_gx,
                               self.nbr_gy, self.nbr_w, self.nbr_pi, self.nrm, self.drho, self.sb, self.vb, self.rhob,
-                              self.rb, self.active, self.react, self.capb, self.pk, self.pa, self.fstep, fout,
-                              out_every, self.stats, numba.get_num_threads() == 1)
+                              self.rb, self.active, self.react, self.capb, self.touch, self.pk, self.pa,
+                              self.acc_r, self.acc_f, self.fstep, fout, out_every, self.stats,
+                              numba.get_num_threads() == 1)
             if self.stats[1]:       # the candidate lists need more room: enlarge and go on
                 self.vl = np.zeros((self.n, int(self.vl_n.max() * 1.5) + 8), dtype=np.int32)
             if self.stats[3] > self.nbr.shape[1]:   # a crowded particle lost neighbours in one step
