@@ -135,6 +135,21 @@ def test_tension_beyond_the_apex_goes_to_the_apex():
     assert np.allclose(out[:3], kc / alpha / 3) and np.allclose(out[3:], 0.0) and dlam > 0
 
 
+def test_artificial_stress_is_minus_eps_times_the_tensile_principal_stresses():
+    """R = Σ_a −ε max(σ_a, 0)/ρ² n_a n_aᵀ over the in-plane principal directions (numpy's eigenvectors)."""
+    from model.sph.constitutive import artificial_stress_2d
+
+    rng = np.random.default_rng(7)
+    rho, eps = 1600.0, 0.3
+    cases = [rng.normal(0, 1e4, 3) for _ in range(40)] + [np.array([2e3, 2e3, 0.0]), np.array([-1e3, -2e3, 0.0]),
+                                                          np.array([1e3, -1e3, 0.0]), np.array([0.0, 0.0, 5e2])]
+    for sxx, syy, sxy in cases:
+        lam, vec = np.linalg.eigh(np.array([[sxx, sxy], [sxy, syy]]))
+        want = sum(-eps * max(lam[a], 0.0) / rho ** 2 * np.outer(vec[:, a], vec[:, a]) for a in range(2))
+        got = artificial_stress_2d(sxx, syy, sxy, rho, eps)
+        assert np.allclose(got, (want[0, 0], want[1, 1], want[0, 1]), rtol=1e-9, atol=1e-12 * abs(want).max() + 1e-300)
+
+
 def test_soil_file_errors_name_the_layer(tmp_path):
     s = load_soil("study")
     assert [ly.density_g_cm3 for ly in s.layers] == [1.07, 1.17, 1.63, 1.54]

@@ -148,9 +148,15 @@ def artificial_stress_2d(sxx: float, syy: float, sxy: float, rho: float, eps: fl
     r2 = -eps * s2 / (rho * rho) if s2 > 0.0 else 0.0
     if r1 == 0.0 and r2 == 0.0:
         return 0.0, 0.0, 0.0
-    th = 0.5 * math.atan2(2.0 * sxy, sxx - syy)
-    cs, sn = math.cos(th), math.sin(th)
-    return (r1 * cs * cs + r2 * sn * sn, r1 * sn * sn + r2 * cs * cs, (r1 - r2) * sn * cs)
+    # the principal direction θ from cos 2θ and sin 2θ, without trigonometric calls:
+    # cos²θ = (1 + cos 2θ)/2, sin²θ = (1 − cos 2θ)/2, sin θ cos θ = sin 2θ / 2
+    if rd > 0.0:
+        c2 = 0.5 * (sxx - syy) / rd
+        s2 = sxy / rd
+    else:
+        c2, s2 = 1.0, 0.0
+    cc, ss, sc = 0.5 * (1.0 + c2), 0.5 * (1.0 - c2), 0.5 * s2
+    return (r1 * cc + r2 * ss, r1 * ss + r2 * cc, (r1 - r2) * sc)
 
 
 @numba.njit(cache=True)

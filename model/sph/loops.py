@@ -139,14 +139,14 @@ def advance(k0: int, k1: int, n: int, xa: np.ndarray, xb0: np.ndarray, body_of: 
             prm: np.ndarray, kind: int, rects: np.ndarray, rect_start: np.ndarray, body_mu: np.ndarray,
             cell_of: np.ndarray, start: np.ndarray, order: np.ndarray, ncx: int, ncy: int,
             vl: np.ndarray, vl_n: np.ndarray, xref: np.ndarray, nbr: np.ndarray, nbr_n: np.ndarray,
-            nbr_gx: np.ndarray, nbr_gy: np.ndarray, nbr_w: np.ndarray, nbr_pi: np.ndarray, nrm: np.ndarray,
+            nbr_d: np.ndarray, nrm: np.ndarray,
             drho: np.ndarray, sb: np.ndarray, vb: np.ndarray, rhob: np.ndarray, rb: np.ndarray, active: np.ndarray,
             react: np.ndarray, capb: np.ndarray, touch: np.ndarray, pk: np.ndarray, pa: np.ndarray,
             acc_r: np.ndarray, acc_f: np.ndarray, fstep: np.ndarray, fout: np.ndarray, out_every: int,
             stats: np.ndarray, serial: bool) -> int:
     """Steps ``k0`` to ``k1`` (indices into the bodies' kinematics ``disp_all``/``vel_all``/``acc_all``).
 
-    ``acc_r`` (blocks, n, 9) and ``acc_f`` (blocks, n, 2) are the pair passes' accumulators, zero
+    ``acc_r`` (blocks, n, 8) and ``acc_f`` (blocks, n, 2) are the pair passes' accumulators, zero
     between passes: the particles are split into that many contiguous blocks, which the threads
     share out (``serial``: one thread, plain loops).
     Forces on the bodies are averaged into ``fout[k // out_every]``. Returns the next step to run:
@@ -185,13 +185,12 @@ def advance(k0: int, k1: int, n: int, xa: np.ndarray, xb0: np.ndarray, body_of: 
         boundary_pass(n, xa, v, rho, s, body_of, acc, vel, prm, kind, cell_of, start, order, ncx, ncy,
                       sb, vb, rhob, rb, active, kinematic, serial)
         pass_rates(n, xa, body_of, vel, disp, rects, rect_start, vb, rhob, active, prm, kind, vl, vl_n,
-                   nbr, nbr_n, nbr_gx, nbr_gy, nbr_w, nbr_pi, nrm, pa, acc_r)
+                   nbr, nbr_n, nbr_d, nrm, pa, acc_r)
         finish_rates(n, s, eps_p, rs, layer, lp, mass, prm, drho, pk, pa, acc_r)
         worst = imax(nbr_n, n)
         boundary_pass(n, xa, v, rho, s, body_of, acc, vel, prm, kind, cell_of, start, order, ncx, ncy,
                       sb, vb, rhob, rb, active, not kinematic, serial)
-        pass_forces(n, body_of, sb, rhob, rb, prm, nbr, nbr_n, nbr_gx, nbr_gy, nbr_w, nbr_pi, nrm, react, touch,
-                    pk, acc_f)
+        pass_forces(n, body_of, sb, rhob, rb, prm, nbr, nbr_n, nbr_d, nrm, react, touch, pk, acc_f)
         finish_forces(n, xa, v, rho, mass, layer, lp, body_mu, vel, disp, rects, rect_start, prm, nrm, react, capb,
                       touch, drho, pa, acc_f)
         reduce_react(react, fstep)

@@ -23,9 +23,8 @@ from model.sph.pass_boundary import body_sdf
 
 @numba.njit(cache=True, fastmath=FAST, error_model="numpy")
 def _forces_pairs_one(i: int, t: int, n: int, body_of: np.ndarray, sb: np.ndarray, rhob: np.ndarray, rb: np.ndarray,
-                      prm: np.ndarray, nbr: np.ndarray, nbr_n: np.ndarray, nbr_gx: np.ndarray, nbr_gy: np.ndarray,
-                      nbr_w: np.ndarray, nbr_pi: np.ndarray, nrm: np.ndarray, react: np.ndarray, touch: np.ndarray,
-                      pk: np.ndarray, acc: np.ndarray) -> None:
+                      prm: np.ndarray, nbr: np.ndarray, nbr_n: np.ndarray, nbr_d: np.ndarray, nrm: np.ndarray,
+                      react: np.ndarray, touch: np.ndarray, pk: np.ndarray, acc: np.ndarray) -> None:
     """The pairs of soil particle ``i`` (block ``t``): soil forces into ``acc[t]``, the walls' into ``react[i]``."""
     volb = prm[P_VOLB]
     nbody = react.shape[1]
@@ -41,7 +40,7 @@ def _forces_pairs_one(i: int, t: int, n: int, body_of: np.ndarray, sb: np.ndarra
         react[i, k, 2] = 0.0
     for kk in range(min(nbr_n[i], cap_n)):
         j = nbr[i, kk]
-        gx, gy = nbr_gx[i, kk], nbr_gy[i, kk]
+        gx, gy = nbr_d[i, kk, 0], nbr_d[i, kk, 1]
         soil = j < n
         if soil:
             tsx, tsy, tsxy = pk[j, 0], pk[j, 1], pk[j, 2]
@@ -62,8 +61,8 @@ def _forces_pairs_one(i: int, t: int, n: int, body_of: np.ndarray, sb: np.ndarra
             bxy -= snt * (nx * nx - ny * ny)
             tsx, tsy, tsxy = bxx * irj2, byy * irj2, bxy * irj2
             trx, try_, trxy = rb[jb, 0], rb[jb, 1], rb[jb, 2]
-        pi_ij = nbr_pi[i, kk]
-        fn = nbr_w[i, kk]
+        fn = nbr_d[i, kk, 2]
+        pi_ij = nbr_d[i, kk, 3]
         txx = sxi + tsx - pi_ij + (rxi + trx) * fn
         tyy = syi + tsy - pi_ij + (ryi + try_) * fn
         txy = sxyi + tsxy + (rxyi + trxy) * fn
@@ -85,15 +84,13 @@ def _forces_pairs_one(i: int, t: int, n: int, body_of: np.ndarray, sb: np.ndarra
 
 @numba.njit(parallel=True, cache=True, fastmath=FAST, error_model="numpy")
 def pass_forces(n: int, body_of: np.ndarray, sb: np.ndarray, rhob: np.ndarray, rb: np.ndarray, prm: np.ndarray,
-                 nbr: np.ndarray, nbr_n: np.ndarray, nbr_gx: np.ndarray, nbr_gy: np.ndarray, nbr_w: np.ndarray,
-                 nbr_pi: np.ndarray, nrm: np.ndarray, react: np.ndarray, touch: np.ndarray, pk: np.ndarray,
-                 acc: np.ndarray) -> None:
+                 nbr: np.ndarray, nbr_n: np.ndarray, nbr_d: np.ndarray, nrm: np.ndarray, react: np.ndarray,
+                 touch: np.ndarray, pk: np.ndarray, acc: np.ndarray) -> None:
     """The pair loop of the second pass over ``acc.shape[0]`` blocks of particles (shared among the threads)."""
     nt = acc.shape[0]
     for t in prange(nt):
         for i in range(t * n // nt, (t + 1) * n // nt):
-            _forces_pairs_one(i, t, n, body_of, sb, rhob, rb, prm, nbr, nbr_n, nbr_gx, nbr_gy, nbr_w, nbr_pi, nrm,
-                              react, touch, pk, acc)
+            _forces_pairs_one(i, t, n, body_of, sb, rhob, rb, prm, nbr, nbr_n, nbr_d, nrm, react, touch, pk, acc)
 
 
 @numba.njit(cache=True, fastmath=FAST, error_model="numpy")

@@ -24,15 +24,15 @@ from model.sph.kernels import dw_q, w_q
 from model.sph.loopconf import DET_MIN, FAST, P_AS_EPS, P_AS_N, P_AV_A, P_AV_B, P_DT, P_H, P_VOLB, P_WDP, SQRT3
 from model.sph.pass_boundary import body_sdf
 
-N_ACC = 9      # per particle: dρ/dt, L (xx, xy, yx, yy), M (xx, xy, yx, yy)
+N_ACC = 8      # per particle: dρ/dt, L (xx, xy, yx, yy), M (xx, xy = yx, yy): 64 bytes, one cache line
 
 
 @numba.njit(cache=True, fastmath=FAST, error_model="numpy")
 def _rates_pairs_one(i: int, t: int, n: int, xa: np.ndarray, body_of: np.ndarray, vel_body: np.ndarray,
                      disp: np.ndarray, rects: np.ndarray, rect_start: np.ndarray, vb: np.ndarray,
                      rhob: np.ndarray, active: np.ndarray, prm: np.ndarray, kind: int, vl: np.ndarray,
-                     vl_n: np.ndarray, nbr: np.ndarray, nbr_n: np.ndarray, nbr_gx: np.ndarray, nbr_gy: np.ndarray,
-                     nbr_w: np.ndarray, nbr_pi: np.ndarray, nrm: np.ndarray, pa: np.ndarray, acc: np.ndarray) -> None:
+                     vl_n: np.ndarray, nbr: np.ndarray, nbr_n: np.ndarray, nbr_d: np.ndarray, nrm: np.ndarray,
+                     pa: np.ndarray, acc: np.ndarray) -> None:
     """The pairs of soil particle ``i`` (block ``t``): sums into ``acc[t]``, the pair list of ``i``."""
     h = prm[P_H]
     sup2 = (2.0 * h) ** 2
@@ -54,7 +54,7 @@ def _rates_pairs_one(i: int, t: int, n: int, xa: np.ndarray, body_of: np.ndarray
     rhoi = pa[i, 7]
     dr = 0.0
     lxx = lxy = lyx = lyy = 0.0
-    mxx = mxy = myx = myy = 0.0
+    mxx = mxy = myy = 0.0
     for k in range(nbody):
         nrm[i, k, 0] = 0.0
         nrm[i, k, 1] = 0.0
@@ -108,7 +108,8 @@ def _rates_pairs_one(i: int, t: int, n: int, xa: np.ndarray, body_of: np.ndarray
         dvx, dvy = vjx - vix, vjy - viy
         dvg = dvx * gx + dvy * gy
         pxx, pxy, pyx, pyy = dvx * gx, dvx * gy, dvy * gx, dvy * gy
-        qxx, qxy, qyx, qyy = rx * gx, rx * gy, ry * gx, ry * gy
+        # x_ij ⊗ ∇W = W'/r x_ij ⊗ x_ij is symmetric: one off-diagonal term
+        qxx, qxy, qyy = rx * gx, rx * gy, ry * gy
         dr -= mj * dvg
         lxx += vol * pxx
         lxy += vol * pxy
@@ -116,7 +117,6 @@ def _rates_pairs_one(i: int, t: int, n: int, xa: np.ndarray, body_of: np.ndarray
         lyy += vol * pyy
         mxx -= vol * qxx
         mxy -= vol * qxy
-        myx -= vol * qyx
         myy -= vol * qyy
         if soil:
             # the pair's share of j (∇_j W_ji = −∇_i W_ij: the same products, with i's mass and volume)
@@ -127,8 +127,7 @@ def _rates_pairs_one(i: int, t: int, n: int, xa: np.ndarray, body_of: np.ndarray
             acc[t, j, 4] += voli * pyy
             acc[t, j, 5] -= voli * qxx
             acc[t, j, 6] -= voli * qxy
-            acc[t, j, 7] -= voli * qyx
-            acc[t, j, 8] -= voli * qyy
+            acc[t, j, 7] -= voli * qyy
         # Monaghan's viscosity for approaching pairs (v_ij · x_ij < 0), without a branch (μ = 0
         # otherwise) and with one division: Π = h v_r (β h v_r − α c̄ D) / (D² ρ̄), D = r² + η²,
         # which is (−α c̄ μ + β μ²) / ρ̄ with μ = h v_r / D (the divider is what the pair loop waits on)
@@ -145,10 +144,10 @@ def _rates_pairs_one(i: int, t: int, n: int, xa: np.ndarray, body_of: np.ndarray
             fn = f ** nexp
         if cnt < cap_n:
             nbr[i, cnt] = j
-            nbr_gx[i, cnt] = gx
-            nbr_gy[i, cnt] = gy
-            nbr_w[i, cnt] = fn
-            nbr_pi[i, cnt] = pi_ij
+            nbr_d[i, cnt, 0] = gx
+            nbr_d[i, cnt, 1] = gy
+            nbr_d[i, cnt, 2] = fn
+            nbr_d[i, cnt, 3] = pi_ij
         cnt += 1
     nbr_n[i] = cnt
     acc[t, i, 0] += dr
@@ -158,27 +157,26 @@ def _rates_pairs_one(i: int, t: int, n: int, xa: np.ndarray, body_of: np.ndarray
     acc[t, i, 4] += lyy
     acc[t, i, 5] += mxx
     acc[t, i, 6] += mxy
-    acc[t, i, 7] += myx
-    acc[t, i, 8] += myy
+    acc[t, i, 7] += myy
 
 
 @numba.njit(parallel=True, cache=True, fastmath=FAST, error_model="numpy")
 def pass_rates(n: int, xa: np.ndarray, body_of: np.ndarray, vel_body: np.ndarray, disp: np.ndarray,
                 rects: np.ndarray, rect_start: np.ndarray, vb: np.ndarray, rhob: np.ndarray, active: np.ndarray,
                 prm: np.ndarray, kind: int, vl: np.ndarray, vl_n: np.ndarray, nbr: np.ndarray, nbr_n: np.ndarray,
-                nbr_gx: np.ndarray, nbr_gy: np.ndarray, nbr_w: np.ndarray, nbr_pi: np.ndarray, nrm: np.ndarray,
-                pa: np.ndarray, acc: np.ndarray) -> None:
+                nbr_d: np.ndarray, nrm: np.ndarray, pa: np.ndarray, acc: np.ndarray) -> None:
     """The pair loop of the first pass over ``acc.shape[0]`` blocks of particles (shared among the threads).
 
     ``nbr_n`` gets each particle's pair count, also when it exceeds the list's capacity;
-    ``nbr_w`` holds the artificial stress factor f_ij^n of each pair. Soil neighbours are read
+    ``nbr_d[i, k]`` holds the pair's ∇_i W (x, y), its artificial-stress factor f_ij^n and Π_ij
+    (single precision, one 16-byte record per pair). Soil neighbours are read
     from ``pa`` (:func:`model.sph.loops.pack`), one cache line each.
     """
     nt = acc.shape[0]
     for t in prange(nt):
         for i in range(t * n // nt, (t + 1) * n // nt):
             _rates_pairs_one(i, t, n, xa, body_of, vel_body, disp, rects, rect_start, vb, rhob, active, prm, kind,
-                             vl, vl_n, nbr, nbr_n, nbr_gx, nbr_gy, nbr_w, nbr_pi, nrm, pa, acc)
+                             vl, vl_n, nbr, nbr_n, nbr_d, nrm, pa, acc)
 
 
 @numba.njit(cache=True, fastmath=FAST, error_model="numpy")
@@ -187,7 +185,7 @@ def _finish_rates_one(i: int, s: np.ndarray, eps_p: np.ndarray, rs: np.ndarray, 
                       acc: np.ndarray) -> None:
     """One particle of :func:`finish_rates`."""
     dt = prm[P_DT]
-    dr = lxx = lxy = lyx = lyy = mxx = mxy = myx = myy = 0.0
+    dr = lxx = lxy = lyx = lyy = mxx = mxy = myy = 0.0
     for t in range(acc.shape[0]):
         dr += acc[t, i, 0]
         lxx += acc[t, i, 1]
@@ -196,18 +194,17 @@ def _finish_rates_one(i: int, s: np.ndarray, eps_p: np.ndarray, rs: np.ndarray, 
         lyy += acc[t, i, 4]
         mxx += acc[t, i, 5]
         mxy += acc[t, i, 6]
-        myx += acc[t, i, 7]
-        myy += acc[t, i, 8]
+        myy += acc[t, i, 7]
         for k in range(N_ACC):
             acc[t, i, k] = 0.0
     drho[i] = dr
     # kernel gradient correction of the velocity gradient (Bonet & Lok 1999): L = L_raw M^-1 with
     # M = Σ V_j (x_j - x_i) ⊗ ∇W, exact for linear velocity fields, also at a free surface; kept
     # out of the momentum equation, which stays conservative
-    det = mxx * myy - mxy * myx
+    det = mxx * myy - mxy * mxy
     if det > DET_MIN:
         idet = 1.0 / det
-        bxx, bxy, byx, byy = myy * idet, -mxy * idet, -myx * idet, mxx * idet
+        bxx, bxy, byx, byy = myy * idet, -mxy * idet, -mxy * idet, mxx * idet
         lxx, lxy, lyx, lyy = (lxx * bxx + lxy * byx, lxx * bxy + lxy * byy,
                               lyx * bxx + lyy * byx, lyx * bxy + lyy * byy)
     li = layer[i]

@@ -206,6 +206,15 @@ def body_arrays(bodies: Sequence[Body]) -> tuple[np.ndarray, np.ndarray, np.ndar
             np.asarray(mu, dtype=float))
 
 
+def aligned_zeros(shape: tuple[int, ...], dtype: Any = float, align: int = 64) -> np.ndarray:
+    """A C-contiguous zero array whose data starts on an ``align``-byte boundary (a cache line)."""
+    itemsize = np.dtype(dtype).itemsize
+    size = int(np.prod(shape))
+    buf = np.zeros(size + align // itemsize, dtype=dtype)
+    off = (-buf.ctypes.data % align) // itemsize
+    return buf[off:off + size].reshape(shape)
+
+
 class Stepper:
     """The compiled time loop over one :class:`Particles` state (work arrays kept between calls)."""
 
@@ -250,12 +259,12 @@ class Stepper:
         # the pair passes' accumulators, one per block of particles: as many blocks as numba may have
         # threads, whatever number a run uses, so the sums (and the state) do not depend on it
         nblk = max(1, int(numba.config.NUMBA_NUM_THREADS))
-        self.acc_r = np.zeros((nblk, n, loops.N_ACC))
-        self.acc_f = np.zeros((nblk, n, 2))
+        self.acc_r = aligned_zeros((nblk, n, loops.N_ACC))
+        self.acc_f = aligned_zeros((nblk, n, 2))
         self.nrm = np.zeros((n, nbody, 2))
         self.fstep = np.zeros((nbody, 3))
-        self.pk = np.zeros((n, 8))
-        self.pa = np.zeros((n, 8))
+        self.pk = aligned_zeros((n, 8))     # rows of 64 bytes on cache-line boundaries
+        self.pa = aligned_zeros((n, 8))
         self.stats = np.zeros(4, dtype=np.int64)
         self._alloc_neighbours(48)
         self.vl = np.zeros((n, 64), dtype=np.int32)
@@ -282,10 +291,7 @@ class Stepper:
         # round to exact negatives, so momentum stays conserved to round-off
         self.nbr = np.zeros((n, cap), dtype=np.int32)
         self.nbr_n = np.zeros(n, dtype=np.int64)
-        self.nbr_gx = np.zeros((n, cap), dtype=np.float32)
-        self.nbr_gy = np.zeros((n, cap), dtype=np.float32)
-        self.nbr_w = np.zeros((n, cap), dtype=np.float32)
-        self.nbr_pi = np.zeros((n, cap), dtype=np.float32)
+        self.nbr_d = aligned_zeros((n, cap, 4), np.float32)   # ∇W (x, y), f^n, Π: one record per pair
 
     @property
     def rebuilds(self) -> int:
@@ -306,8 +312,8 @@ class Stepper:
             k = loops.advance(k, k1, self.n, self.xa, self.xb0, self.body_of, p.v, p.rho, p.mass, p.stress, p.eps_p,
                               self.rs, p.layer, p.layer_params, p.ids, disp, vel, acc, self.prm, self.kind,
                               self.rects, self.rect_start, self.body_mu, self.cell_of, self.start, self.order,
-                              self.ncx, self.ncy, self.vl, self.vl_n, self.xref, self.nbr, self.nbr_n, self.nbr_gx,
-                              self.nbr_gy, self.nbr_w, self.nbr_pi, self.nrm, self.drho, self.sb, self.vb, self.rhob,
+                              self.ncx, self.ncy, self.vl, self.vl_n, self.xref, self.nbr, self.nbr_n, self.nbr_d,
+                              self.nrm, self.drho, self.sb, self.vb, self.rhob,
                               self.rb, self.active, self.react, self.capb, self.touch, self.pk, self.pa,
                               self.acc_r, self.acc_f, self.fstep, fout, out_every, self.stats,
                               numba.get_num_threads() == 1)
