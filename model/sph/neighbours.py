@@ -40,28 +40,29 @@ def cell_sort(xa: np.ndarray, x0: float, y0: float, cell: float, ncx: int, ncy: 
 
 
 @numba.njit(cache=True, fastmath=FAST, error_model="numpy")
-def _build_verlet_one(i: int, xa: np.ndarray, radius: float, cell_of: np.ndarray, start: np.ndarray,
-                      order: np.ndarray, ncx: int, ncy: int, vl: np.ndarray, vl_n: np.ndarray) -> None:
-    """One particle of :func:`build_verlet`."""
-    r2max = radius * radius
-    cap = vl.shape[1]
-    xi, yi = xa[i, 0], xa[i, 1]
-    ci_cell = cell_of[i]
-    cx, cy = ci_cell % ncx, ci_cell // ncx
-    cnt = 0
-    for iy in range(max(cy - 1, 0), min(cy + 2, ncy)):
-        for ix in range(max(cx - 1, 0), min(cx + 2, ncx)):
-            c = iy * ncx + ix
-            for p in range(start[c], start[c + 1]):
-                j = order[p]
-                if j <= i:          # half lists: the pair (i, j) is listed once, at the lower number
-                    continue
-                rx, ry = xi - xa[j, 0], yi - xa[j, 1]
-                if rx * rx + ry * ry < r2max:
-                    if cnt < cap:
-                        vl[i, cnt] = j
-                    cnt += 1
-    vl_n[i] = cnt
+def _build_verlet_block(lo: int, hi: int, xa: np.ndarray, radius: float, cell_of: np.ndarray, start: np.ndarray,
+                        order: np.ndarray, ncx: int, ncy: int, vl: np.ndarray, vl_n: np.ndarray) -> None:
+    """Particles lo..hi − 1 of :func:`build_verlet`."""
+    for i in range(lo, hi):
+        r2max = radius * radius
+        cap = vl.shape[1]
+        xi, yi = xa[i, 0], xa[i, 1]
+        ci_cell = cell_of[i]
+        cx, cy = ci_cell % ncx, ci_cell // ncx
+        cnt = 0
+        for iy in range(max(cy - 1, 0), min(cy + 2, ncy)):
+            for ix in range(max(cx - 1, 0), min(cx + 2, ncx)):
+                c = iy * ncx + ix
+                for p in range(start[c], start[c + 1]):
+                    j = order[p]
+                    if j <= i:          # half lists: the pair (i, j) is listed once, at the lower number
+                        continue
+                    rx, ry = xi - xa[j, 0], yi - xa[j, 1]
+                    if rx * rx + ry * ry < r2max:
+                        if cnt < cap:
+                            vl[i, cnt] = j
+                        cnt += 1
+        vl_n[i] = cnt
 
 
 @numba.njit(parallel=True, cache=True, fastmath=FAST, error_model="numpy")
@@ -69,11 +70,12 @@ def build_verlet(n: int, xa: np.ndarray, radius: float, cell_of: np.ndarray, sta
                   order: np.ndarray, ncx: int, ncy: int, vl: np.ndarray, vl_n: np.ndarray, serial: bool) -> None:
     """Candidate neighbours ``j > i`` of each soil particle within ``radius`` (support + skin), from the cell list."""
     if serial:     # one thread: a plain loop, no launch of the thread pool
-        for i in range(n):
-            _build_verlet_one(i, xa, radius, cell_of, start, order, ncx, ncy, vl, vl_n)
+        _build_verlet_block(0, n, xa, radius, cell_of, start, order, ncx, ncy, vl, vl_n)
     else:
-        for i in prange(n):
-            _build_verlet_one(i, xa, radius, cell_of, start, order, ncx, ncy, vl, vl_n)
+        nt = numba.get_num_threads()
+        for t in prange(nt):
+            _build_verlet_block(t * n // nt, (t + 1) * n // nt, xa, radius, cell_of, start, order, ncx, ncy, vl,
+                                vl_n)
 
 
 @numba.njit(cache=True, fastmath=FAST, error_model="numpy")
