@@ -167,15 +167,18 @@ def case_convergence(quick: bool, finest: float | None = None) -> None:
     from model.sph.convergence import richardson
 
     print("convergence: passive wall φ = 30° at three spacings", flush=True)
-    # 10 to 20 particles over the wall's height is too coarse for the asymptotic range (the three
-    # forces at 20, 14 and 10 mm oscillate): refine from 10 mm (quick: from 20 mm)
-    base = 0.02 if quick else 0.01
-    dxs = [base, base / math.sqrt(2.0), base / 2.0]
+    # spacings that divide the wall's height and the block's length (20, 30, 45 particles over
+    # H = 0.2 m; quick 8, 12, 18), so the three runs model the same block: at 10, 7.07 and 5 mm the
+    # 7.07 mm block was 28 particles (0.198 m) high and stood 4 mm short of the far wall, and the
+    # three forces oscillated (p 0.19)
+    base = 0.025 if quick else 0.01
+    dxs = [base, base / 1.5, base / 2.25]
     forces = []
     for dx in dxs:
         P, sd, p = _wall(30.0, "passive", dx)
         forces.append(P)
-        print(f"    dx {dx * 1e3:.2f} mm: P = {P:.1f} N/m ({p.n} particles)", flush=True)
+        print(f"    dx {dx * 1e3:.2f} mm: P = {P:.1f} N/m, sd {sd:.1f} N/m ({p.n} particles, "
+              f"H {p.info['height_m'] * 1e3:.1f} mm)", flush=True)
     c = richardson(dxs, forces)
     ref = 0.5 * math.tan(math.radians(60.0)) ** 2 * 1600 * G * 0.04
     row("convergence", "observed order p", c.observed_order, None, "", None, "; ".join(c.notes))

@@ -184,11 +184,19 @@ def retaining_wall(*, height: float, length: float, dx: float, friction_deg: flo
     The block ``length`` × ``height`` rests on a smooth rigid base against a fixed smooth wall at
     its far end; the moving wall is the body ``wall`` (its force is the earth pressure
     resultant per metre). With everything smooth, Rankine's state is the exact limit:
-    ``P = ½ K γ H²``, K = tan²(45° ± φ/2).
+    ``P = ½ K γ H²``, K = tan²(45° ± φ/2). ``height`` and ``length`` are rounded to whole particles
+    (``p.info["height_m"]``): a resolution study compares the same block only at spacings that
+    divide them.
     """
     if mode not in ("passive", "active"):
         raise ModelError(f"mode must be passive or active, not {mode!r}", where="mode")
     nm = numerics or Numerics()
+    # the block is whole particles: where ``height`` or ``length`` is not a multiple of ``dx`` the
+    # walls go where the block ends (info: height_m, length_m), not a fraction of a particle away
+    # (a gap at the far wall, or K0 stresses under an overburden that is not there)
+    nominal = (height, length)
+    height = max(2, int(round(height / dx))) * dx
+    length = max(2, int(round(length / dx))) * dx
     soil = uniform_soil(depth_mm=height * 1000.0, density_g_cm3=density_g_cm3, cohesion_kPa=cohesion_kPa,
                         friction_deg=friction_deg, youngs_modulus_MPa=youngs_modulus_MPa, poisson_ratio=poisson_ratio,
                         name=f"rankine_phi{friction_deg:g}")
@@ -205,7 +213,7 @@ def retaining_wall(*, height: float, length: float, dx: float, friction_deg: flo
     p = soil_block(soil, x0=0.0, x1=length, surface_y=height, dx=dx, bodies=[base, wall], numerics=nm,
                    domain=(-0.3 * length, length + t, -t, 2.0 * height))
     p.info.update({"scene": "retaining_wall", "mode": mode, "height_m": height, "length_m": length,
-                   "speed_m_s": speed_m_s})
+                   "nominal_height_m": nominal[0], "nominal_length_m": nominal[1], "speed_m_s": speed_m_s})
     return p
 
 
