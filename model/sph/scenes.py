@@ -134,8 +134,9 @@ def soil_bin(soil: Soil, *, dx: float, length: float = 1.0, depth_mm: float = 25
     """The soil bin in the plane of travel with a blade at ``depth_mm``.
 
     The bin is ``length`` long and as deep as the soil's layers (the study: 1000 × 400 mm, four
-    100 mm layers). The blade's tip starts at ``tool_start_x`` from the bin's rear wall (default:
-    just far enough for the blade's face and back to clear the wall) at
+    100 mm layers), both rounded to whole particles (the floor moves; ``p.info["length_m"]``,
+    ``p.info["soil_depth_m"]``). The blade's tip starts at ``tool_start_x`` from the bin's rear
+    wall (default: just far enough for the blade's face and back to clear the wall) at
     ``depth_mm`` below the surface, its face rising at ``rake_deg`` to ``tool_height_above``
     above the surface (so soil lifted over its top falls behind it instead of heaping up
     without end, which a plane-strain blade would otherwise do); soil in its place at the start
@@ -152,7 +153,13 @@ def soil_bin(soil: Soil, *, dx: float, length: float = 1.0, depth_mm: float = 25
         raise ModelError(f"tool depth {depth_mm} mm must lie inside the soil (0 to {soil.depth_mm} mm)",
                          where="depth_mm")
     t = wall_layers(dx, nm.h_factor) * dx
-    walls = box_walls(0.0, length, 0.0, H + 0.15, t, friction=wall_friction, name="bin")
+    # the block is whole particles below the exact surface (the tool's depth and the layers are
+    # measured from it): where dx does not divide the soil's depth or the bin's length, the floor
+    # and the front wall go where the block ends, not a fraction of a particle away
+    depth = max(2, int(round(H / dx))) * dx
+    length = max(2, int(round(length / dx))) * dx
+    y0 = H - depth
+    walls = box_walls(0.0, length, y0, H + 0.15, t, friction=wall_friction, name="bin")
     # a 30 mm tine where the resolution allows; never thinner than the kernel support (soil on one side
     # must not see soil on the other through the blade)
     thick = max(tool_thickness if tool_thickness is not None else TOOL_THICKNESS_M, t)
@@ -167,10 +174,11 @@ def soil_bin(soil: Soil, *, dx: float, length: float = 1.0, depth_mm: float = 25
                  motion=motion, name="tool")
     for b in (walls, tool):
         b.make_particles(dx)
-    p = soil_block(soil, x0=0.0, x1=length, surface_y=H, dx=dx, bodies=[walls, tool], numerics=nm,
-                   domain=(-t, length + t, -t, H + 0.25))
+    p = soil_block(soil, x0=0.0, x1=length, surface_y=H, dx=dx, bodies=[walls, tool], depth=depth, numerics=nm,
+                   domain=(-t, length + t, y0 - t, H + 0.25))
     p.info.update({"scene": "soil_bin", "depth_mm": depth_mm, "speed_m_s": speed_m_s, "rake_deg": rake_deg,
-                   "length_m": length, "tool_start_x": tool_start_x, "tool_thickness_m": thick,
+                   "length_m": length, "soil_depth_m": depth, "tool_start_x": tool_start_x,
+                   "tool_thickness_m": thick,
                    "vibration": [{"axis": ax, **wf.to_dict()} for ax, wf in vibration]})
     return p
 
