@@ -224,6 +224,7 @@ def case_tine(quick: bool) -> None:
     wide = mckyes_ali_draft(250.0, 1e6, 0.86, rake_deg=45.0, cohesion_kPa=c[0], friction_deg=phi[0],
                             soil_tool_friction_deg=delta, bulk_density_g_cm3=rho[0])["H_N"] / 1000.0
     row("tine", "plane-strain draft (N/m) vs McKyes-Ali wide blade", per_m, wide, "", None,
+        f"± {est.std_error_N / run.forces.width_m:.0f} N/m (batch-means SE of the steady window); "
         f"layer means to 250 mm: c {c[0]:.1f} kPa, φ {phi[0]:.1f}°, ρ {rho[0]:.2f}")
     from model.draft import mckyes_ali
 

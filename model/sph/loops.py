@@ -143,12 +143,13 @@ def advance(k0: int, k1: int, n: int, xa: np.ndarray, xb0: np.ndarray, body_of: 
             drho: np.ndarray, sb: np.ndarray, vb: np.ndarray, rhob: np.ndarray, rb: np.ndarray, active: np.ndarray,
             react: np.ndarray, capb: np.ndarray, touch: np.ndarray, pk: np.ndarray, pa: np.ndarray,
             acc_r: np.ndarray, acc_f: np.ndarray, fstep: np.ndarray, fout: np.ndarray, out_every: int,
-            stats: np.ndarray, serial: bool) -> int:
+            stats: np.ndarray, nthreads: int) -> int:
     """Steps ``k0`` to ``k1`` (indices into the bodies' kinematics ``disp_all``/``vel_all``/``acc_all``).
 
     ``acc_r`` (blocks, n, 8) and ``acc_f`` (blocks, n, 2) are the pair passes' accumulators, zero
     between passes: the particles are split into that many contiguous blocks, which the threads
-    share out (``serial``: one thread, plain loops).
+    share out (``nthreads``: how many numba threads run, passed in so that the function can be
+    cached; one thread runs plain loops).
     Forces on the bodies are averaged into ``fout[k // out_every]``. Returns the next step to run:
     ``k1``, or earlier when a neighbour list ran out of room (``stats[1]`` = 1: the candidate list,
     before the step; ``stats[2]`` counts steps whose pair list overflowed, ``stats[3]`` the most
@@ -175,7 +176,7 @@ def advance(k0: int, k1: int, n: int, xa: np.ndarray, xb0: np.ndarray, body_of: 
             reorder(n, xa, v, rho, mass, s, eps_p, layer, ids, rs, order)
             pack(n, xa, v, rho, mass, layer, lp, pa)
             cell_sort(xa, x0, y0, cell, ncx, ncy, cell_of, start, order)
-            build_verlet(n, xa, radius, cell_of, start, order, ncx, ncy, vl, vl_n, serial)
+            build_verlet(n, xa, radius, cell_of, start, order, ncx, ncy, vl, vl_n, nthreads)
             if imax(vl_n, n) > vl.shape[1]:
                 stats[1] = 1
                 _fill_inf(xref)
@@ -183,13 +184,13 @@ def advance(k0: int, k1: int, n: int, xa: np.ndarray, xb0: np.ndarray, body_of: 
             _copy_rows(xref, xa)
             stats[0] += 1
         boundary_pass(n, xa, v, rho, s, body_of, acc, vel, prm, kind, cell_of, start, order, ncx, ncy,
-                      sb, vb, rhob, rb, active, kinematic, serial)
+                      sb, vb, rhob, rb, active, kinematic, nthreads)
         pass_rates(n, xa, body_of, vel, disp, rects, rect_start, vb, rhob, active, prm, kind, vl, vl_n,
                    nbr, nbr_n, nbr_d, nrm, pa, acc_r)
         finish_rates(n, s, eps_p, rs, layer, lp, mass, prm, drho, pk, pa, acc_r)
         worst = imax(nbr_n, n)
         boundary_pass(n, xa, v, rho, s, body_of, acc, vel, prm, kind, cell_of, start, order, ncx, ncy,
-                      sb, vb, rhob, rb, active, not kinematic, serial)
+                      sb, vb, rhob, rb, active, not kinematic, nthreads)
         pass_forces(n, body_of, sb, rhob, rb, prm, nbr, nbr_n, nbr_d, nrm, react, touch, pk, acc_f)
         finish_forces(n, xa, v, rho, mass, layer, lp, body_mu, vel, disp, rects, rect_start, prm, nrm, react, capb,
                       touch, drho, pa, acc_f)

@@ -67,12 +67,13 @@ def _build_verlet_block(lo: int, hi: int, xa: np.ndarray, radius: float, cell_of
 
 @numba.njit(parallel=True, cache=True, fastmath=FAST, error_model="numpy")
 def build_verlet(n: int, xa: np.ndarray, radius: float, cell_of: np.ndarray, start: np.ndarray,
-                  order: np.ndarray, ncx: int, ncy: int, vl: np.ndarray, vl_n: np.ndarray, serial: bool) -> None:
+                  order: np.ndarray, ncx: int, ncy: int, vl: np.ndarray, vl_n: np.ndarray, nthreads: int) -> None:
     """Candidate neighbours ``j > i`` of each soil particle within ``radius`` (support + skin), from the cell list."""
-    if serial:     # one thread: a plain loop, no launch of the thread pool
-        _build_verlet_block(0, n, xa, radius, cell_of, start, order, ncx, ncy, vl, vl_n)
+    first = nthreads - nthreads    # 0 as a run-time integer: one compiled signature of the block, not two
+    if nthreads == 1:     # one thread: a plain loop, no launch of the thread pool
+        _build_verlet_block(first, n, xa, radius, cell_of, start, order, ncx, ncy, vl, vl_n)
     else:
-        nt = numba.get_num_threads()
+        nt = nthreads
         for t in prange(nt):
             _build_verlet_block(t * n // nt, (t + 1) * n // nt, xa, radius, cell_of, start, order, ncx, ncy, vl,
                                 vl_n)

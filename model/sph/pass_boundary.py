@@ -123,18 +123,19 @@ def boundary_pass(n: int, xa: np.ndarray, v: np.ndarray, rho: np.ndarray, s: np.
                    acc_body: np.ndarray, vel_body: np.ndarray, prm: np.ndarray, kind: int,
                    cell_of: np.ndarray, start: np.ndarray, order: np.ndarray, ncx: int, ncy: int,
                    sb: np.ndarray, vb: np.ndarray, rhob: np.ndarray, rb: np.ndarray, active: np.ndarray,
-                   kinematic: bool, serial: bool) -> None:
+                   kinematic: bool, nthreads: int) -> None:
     """Extrapolate the soil around every boundary particle onto it (Adami et al. 2012).
 
     ``kinematic``: velocity, density and the contact flag (mean stress compressive) — before the
     stress update; otherwise stress and artificial stress — after it.
     """
     nb = xa.shape[0] - n
-    if serial:     # one thread: a plain loop, no launch of the thread pool per pass
-        _boundary_pass_block(0, nb, n, xa, v, rho, s, body_of, acc_body, vel_body, prm, kind, cell_of, start, order,
+    first = nthreads - nthreads    # 0 as a run-time integer: one compiled signature of the block, not two
+    if nthreads == 1:     # one thread: a plain loop, no launch of the thread pool per pass
+        _boundary_pass_block(first, nb, n, xa, v, rho, s, body_of, acc_body, vel_body, prm, kind, cell_of, start, order,
                              ncx, ncy, sb, vb, rhob, rb, active, kinematic)
     else:
-        nt = numba.get_num_threads()
+        nt = nthreads
         for t in prange(nt):
             _boundary_pass_block(t * nb // nt, (t + 1) * nb // nt, n, xa, v, rho, s, body_of, acc_body, vel_body, prm,
                                  kind, cell_of, start, order, ncx, ncy, sb, vb, rhob, rb, active, kinematic)

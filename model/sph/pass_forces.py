@@ -22,11 +22,11 @@ from model.sph.pass_boundary import body_sdf
 
 
 @numba.njit(cache=True, fastmath=FAST, error_model="numpy")
-def _forces_pairs_block(lo: int, hi: int, t: int, n: int, body_of: np.ndarray, sb: np.ndarray, rhob: np.ndarray,
+def _forces_pairs_block(lo: int, hi: int, n: int, body_of: np.ndarray, sb: np.ndarray, rhob: np.ndarray,
                         rb: np.ndarray, prm: np.ndarray, nbr: np.ndarray, nbr_n: np.ndarray, nbr_d: np.ndarray,
                         nrm: np.ndarray, react: np.ndarray, touch: np.ndarray, pk: np.ndarray,
                         acc: np.ndarray) -> None:
-    """The pairs of soil particles lo..hi − 1 (block ``t``): soil forces into ``acc[t]``, the walls' into ``react``."""
+    """The pairs of soil particles lo..hi − 1: soil forces into their block's accumulator, walls' into ``react``."""
     for i in range(lo, hi):
         volb = prm[P_VOLB]
         nbody = react.shape[1]
@@ -73,14 +73,14 @@ def _forces_pairs_block(lo: int, hi: int, t: int, n: int, body_of: np.ndarray, s
             if soil:
                 ax += mj * fx
                 ay += mj * fy
-                acc[t, j, 0] -= mi * fx
-                acc[t, j, 1] -= mi * fy
+                acc[j, 0] -= mi * fx
+                acc[j, 1] -= mi * fy
             else:
                 react[i, b, 0] += mj * fx
                 react[i, b, 1] += mj * fy
                 tch = True
-        acc[t, i, 0] += ax
-        acc[t, i, 1] += ay
+        acc[i, 0] += ax
+        acc[i, 1] += ay
         touch[i] = tch
 
 
@@ -91,8 +91,8 @@ def pass_forces(n: int, body_of: np.ndarray, sb: np.ndarray, rhob: np.ndarray, r
     """The pair loop of the second pass over ``acc.shape[0]`` blocks of particles (shared among the threads)."""
     nt = acc.shape[0]
     for t in prange(nt):
-        _forces_pairs_block(t * n // nt, (t + 1) * n // nt, t, n, body_of, sb, rhob, rb, prm, nbr, nbr_n, nbr_d, nrm,
-                            react, touch, pk, acc)
+        _forces_pairs_block(t * n // nt, (t + 1) * n // nt, n, body_of, sb, rhob, rb, prm, nbr, nbr_n, nbr_d, nrm,
+                            react, touch, pk, acc[t])
 
 
 @numba.njit(cache=True, fastmath=FAST, error_model="numpy")

@@ -28,12 +28,12 @@ N_ACC = 8      # per particle: dρ/dt, L (xx, xy, yx, yy), M (xx, xy = yx, yy): 
 
 
 @numba.njit(cache=True, fastmath=FAST, error_model="numpy")
-def _rates_pairs_block(lo: int, hi: int, t: int, n: int, xa: np.ndarray, body_of: np.ndarray, vel_body: np.ndarray,
+def _rates_pairs_block(lo: int, hi: int, n: int, xa: np.ndarray, body_of: np.ndarray, vel_body: np.ndarray,
                        disp: np.ndarray, rects: np.ndarray, rect_start: np.ndarray, vb: np.ndarray, rhob: np.ndarray,
                        active: np.ndarray, prm: np.ndarray, kind: int, vl: np.ndarray, vl_n: np.ndarray,
                        nbr: np.ndarray, nbr_n: np.ndarray, nbr_d: np.ndarray, nrm: np.ndarray, pa: np.ndarray,
                        acc: np.ndarray) -> None:
-    """The pairs of soil particles lo..hi − 1 (block ``t``): sums into ``acc[t]``, each particle's pair list."""
+    """The pairs of soil particles lo..hi − 1: the sums into their block's accumulator ``acc``, the pair lists."""
     for i in range(lo, hi):
         h = prm[P_H]
         sup2 = (2.0 * h) ** 2
@@ -121,14 +121,14 @@ def _rates_pairs_block(lo: int, hi: int, t: int, n: int, xa: np.ndarray, body_of
             myy -= vol * qyy
             if soil:
                 # the pair's share of j (∇_j W_ji = −∇_i W_ij: the same products, with i's mass and volume)
-                acc[t, j, 0] -= mi * dvg
-                acc[t, j, 1] += voli * pxx
-                acc[t, j, 2] += voli * pxy
-                acc[t, j, 3] += voli * pyx
-                acc[t, j, 4] += voli * pyy
-                acc[t, j, 5] -= voli * qxx
-                acc[t, j, 6] -= voli * qxy
-                acc[t, j, 7] -= voli * qyy
+                acc[j, 0] -= mi * dvg
+                acc[j, 1] += voli * pxx
+                acc[j, 2] += voli * pxy
+                acc[j, 3] += voli * pyx
+                acc[j, 4] += voli * pyy
+                acc[j, 5] -= voli * qxx
+                acc[j, 6] -= voli * qxy
+                acc[j, 7] -= voli * qyy
             # Monaghan's viscosity for approaching pairs (v_ij · x_ij < 0), without a branch (μ = 0
             # otherwise) and with one division: Π = h v_r (β h v_r − α c̄ D) / (D² ρ̄), D = r² + η²,
             # which is (−α c̄ μ + β μ²) / ρ̄ with μ = h v_r / D (the divider is what the pair loop waits on)
@@ -151,14 +151,14 @@ def _rates_pairs_block(lo: int, hi: int, t: int, n: int, xa: np.ndarray, body_of
                 nbr_d[i, cnt, 3] = pi_ij
             cnt += 1
         nbr_n[i] = cnt
-        acc[t, i, 0] += dr
-        acc[t, i, 1] += lxx
-        acc[t, i, 2] += lxy
-        acc[t, i, 3] += lyx
-        acc[t, i, 4] += lyy
-        acc[t, i, 5] += mxx
-        acc[t, i, 6] += mxy
-        acc[t, i, 7] += myy
+        acc[i, 0] += dr
+        acc[i, 1] += lxx
+        acc[i, 2] += lxy
+        acc[i, 3] += lyx
+        acc[i, 4] += lyy
+        acc[i, 5] += mxx
+        acc[i, 6] += mxy
+        acc[i, 7] += myy
 
 
 @numba.njit(parallel=True, cache=True, fastmath=FAST, error_model="numpy")
@@ -175,9 +175,8 @@ def pass_rates(n: int, xa: np.ndarray, body_of: np.ndarray, vel_body: np.ndarray
     """
     nt = acc.shape[0]
     for t in prange(nt):
-        _rates_pairs_block(t * n // nt, (t + 1) * n // nt, t, n, xa, body_of, vel_body, disp, rects, rect_start, vb,
-                           rhob, active, prm, kind,
-                             vl, vl_n, nbr, nbr_n, nbr_d, nrm, pa, acc)
+        _rates_pairs_block(t * n // nt, (t + 1) * n // nt, n, xa, body_of, vel_body, disp, rects, rect_start, vb,
+                           rhob, active, prm, kind, vl, vl_n, nbr, nbr_n, nbr_d, nrm, pa, acc[t])
 
 
 @numba.njit(cache=True, fastmath=FAST, error_model="numpy")

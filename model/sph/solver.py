@@ -316,7 +316,7 @@ class Stepper:
                               self.nrm, self.drho, self.sb, self.vb, self.rhob,
                               self.rb, self.active, self.react, self.capb, self.touch, self.pk, self.pa,
                               self.acc_r, self.acc_f, self.fstep, fout, out_every, self.stats,
-                              numba.get_num_threads() == 1)
+                              numba.get_num_threads())
             if self.stats[1]:       # the candidate lists need more room: enlarge and go on
                 self.vl = np.zeros((self.n, int(self.vl_n.max() * 1.5) + 8), dtype=np.int32)
             if self.stats[3] > self.nbr.shape[1]:   # a crowded particle lost neighbours in one step
