@@ -88,6 +88,11 @@ def _collapse(width: float, height: float, dx: float, phi: float, rho: float, E:
     # the deposit's toe and top: percentiles, so that a few particles thrown ahead do not count
     toe = float(np.percentile(p.x[:, 0], 99.8)) + 0.5 * dx
     top = float(np.percentile(p.x[:, 1], 99.5)) + 0.5 * dx
+    # and the contiguous deposit's toe (particles with another within 1.5 dx), shown beside it
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(p.x).query(p.x, k=2)
+    p.info["contiguous_toe_m"] = float(p.x[d[:, 1] < 1.5 * dx, 0].max()) + 0.5 * dx
     return toe, top, p
 
 
@@ -101,7 +106,7 @@ def case_collapse(quick: bool) -> None:
         h_ref = a if a < 1.15 else a ** 0.4
         r = ((toe - L0) / L0) / run_ref
         row("collapse", f"a={a:g}: (L∞-L0)/L0 vs Lube 2005", (toe - L0) / L0, run_ref, "±10 %", within(r, 0.10),
-            f"φ 30°, {p.n} particles")
+            f"φ 30°, {p.n} particles; contiguous deposit {(p.info['contiguous_toe_m'] - L0) / L0:.3f}")
         r = (top / L0) / h_ref
         row("collapse", f"a={a:g}: H∞/L0 vs Lube 2005" + (" (a^2/5)" if a > 1.15 else ""), top / L0, h_ref, "±10 %",
             within(r, 0.10))
