@@ -17,8 +17,9 @@ from model.sph.loopconf import FAST, P_AS_EPS, P_GX, P_GY, P_H, P_RHOB
 
 @numba.njit(cache=True)
 def rect_sdf(px: float, py: float, r: np.ndarray, ox: float, oy: float) -> tuple[float, float, float]:
-    """Signed distance and outward unit normal of point p to rectangle r (cx, cy, hw, hh, angle) moved by (ox, oy)."""
-    c, s = math.cos(r[4]), math.sin(r[4])
+    """Signed distance and outward unit normal of point p to rectangle r (cx, cy, hw, hh, angle, cos, sin) moved
+    by (ox, oy)."""
+    c, s = r[5], r[6]
     dx, dy = px - r[0] - ox, py - r[1] - oy
     lx, ly = c * dx + s * dy, -s * dx + c * dy
     qx, qy = abs(lx) - r[2], abs(ly) - r[3]

@@ -196,13 +196,14 @@ class RunResult:
 # the run loop
 # ================================================================================================
 def body_arrays(bodies: Sequence[Body]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Rectangles of all bodies (k, 5), their start index per body (nb + 1), friction per body (−1: the soil's δ)."""
+    """Rectangles of all bodies (k, 7: cx, cy, hw, hh, angle, cos, sin), their start index per body (nb + 1),
+    friction per body (−1: the soil's δ)."""
     rows, startb, mu = [], [0], []
     for b in bodies:
-        rows += [r.as_row() for r in b.rects]
+        rows += [r.as_row() + [math.cos(r.angle), math.sin(r.angle)] for r in b.rects]
         startb.append(len(rows))
         mu.append(-1.0 if b.friction is None else float(b.friction))
-    return (np.asarray(rows, dtype=float).reshape(-1, 5), np.asarray(startb, dtype=np.int64),
+    return (np.asarray(rows, dtype=float).reshape(-1, 7), np.asarray(startb, dtype=np.int64),
             np.asarray(mu, dtype=float))
 
 
