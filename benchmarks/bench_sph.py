@@ -88,6 +88,11 @@ def _collapse(width: float, height: float, dx: float, phi: float, rho: float, E:
     # the deposit's toe and top: percentiles, so that a few particles thrown ahead do not count
     toe = float(np.percentile(p.x[:, 0], 99.8)) + 0.5 * dx
     top = float(np.percentile(p.x[:, 1], 99.5)) + 0.5 * dx
+    # and the contiguous deposit's toe (particles with another within 1.5 dx), shown beside it
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(p.x).query(p.x, k=2)
+    p.info["contiguous_toe_m"] = float(p.x[d[:, 1] < 1.5 * dx, 0].max()) + 0.5 * dx
     return toe, top, p
 
 
@@ -101,7 +106,7 @@ def case_collapse(quick: bool) -> None:
         h_ref = a if a < 1.15 else a ** 0.4
         r = ((toe - L0) / L0) / run_ref
         row("collapse", f"a={a:g}: (L∞-L0)/L0 vs Lube 2005", (toe - L0) / L0, run_ref, "±10 %", within(r, 0.10),
-            f"φ 30°, {p.n} particles")
+            f"φ 30°, {p.n} particles; contiguous deposit {(p.info['contiguous_toe_m'] - L0) / L0:.3f}")
         r = (top / L0) / h_ref
         row("collapse", f"a={a:g}: H∞/L0 vs Lube 2005" + (" (a^2/5)" if a > 1.15 else ""), top / L0, h_ref, "±10 %",
             within(r, 0.10))
@@ -167,15 +172,18 @@ def case_convergence(quick: bool, finest: float | None = None) -> None:
     from model.sph.convergence import richardson
 
     print("convergence: passive wall φ = 30° at three spacings", flush=True)
-    # 10 to 20 particles over the wall's height is too coarse for the asymptotic range (the three
-    # forces at 20, 14 and 10 mm oscillate): refine from 10 mm (quick: from 20 mm)
-    base = 0.02 if quick else 0.01
-    dxs = [base, base / math.sqrt(2.0), base / 2.0]
+    # spacings that divide the wall's height and the block's length (20, 30, 45 particles over
+    # H = 0.2 m; quick 8, 12, 18), so the three runs model the same block: at 10, 7.07 and 5 mm the
+    # 7.07 mm block was 28 particles (0.198 m) high and stood 4 mm short of the far wall, and the
+    # three forces oscillated (p 0.19)
+    base = 0.025 if quick else 0.01
+    dxs = [base, base / 1.5, base / 2.25]
     forces = []
     for dx in dxs:
         P, sd, p = _wall(30.0, "passive", dx)
         forces.append(P)
-        print(f"    dx {dx * 1e3:.2f} mm: P = {P:.1f} N/m ({p.n} particles)", flush=True)
+        print(f"    dx {dx * 1e3:.2f} mm: P = {P:.1f} N/m, sd {sd:.1f} N/m ({p.n} particles, "
+              f"H {p.info['height_m'] * 1e3:.1f} mm)", flush=True)
     c = richardson(dxs, forces)
     ref = 0.5 * math.tan(math.radians(60.0)) ** 2 * 1600 * G * 0.04
     row("convergence", "observed order p", c.observed_order, None, "", None, "; ".join(c.notes))
@@ -221,6 +229,7 @@ def case_tine(quick: bool) -> None:
     wide = mckyes_ali_draft(250.0, 1e6, 0.86, rake_deg=45.0, cohesion_kPa=c[0], friction_deg=phi[0],
                             soil_tool_friction_deg=delta, bulk_density_g_cm3=rho[0])["H_N"] / 1000.0
     row("tine", "plane-strain draft (N/m) vs McKyes-Ali wide blade", per_m, wide, "", None,
+        f"± {est.std_error_N / run.forces.width_m:.0f} N/m (batch-means SE of the steady window); "
         f"layer means to 250 mm: c {c[0]:.1f} kPa, φ {phi[0]:.1f}°, ρ {rho[0]:.2f}")
     from model.draft import mckyes_ali
 
