@@ -110,6 +110,19 @@ def rr_bar(values: Any, abscissa: Any) -> Any:
     return rr.BarChart(values=values, abscissa=abscissa, color=(49, 130, 189))
 
 
+def rerun_cli() -> list[str]:
+    """The command that runs rerun's CLI: the binary the ``rerun-sdk`` wheel ships (``rerun_cli/rerun``)
+    where it is found, else ``python -m rerun`` (which imports the SDK, 0.7 s, only to start that binary)."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("rerun_cli")
+    if spec is not None and spec.origin:
+        exe = Path(spec.origin).with_name("rerun.exe" if sys.platform.startswith("win") else "rerun")
+        if exe.is_file() and os.access(exe, os.X_OK):
+            return [str(exe)]
+    return [sys.executable, "-m", "rerun"]
+
+
 def write_rrd(a: CampaignAnalysis, path: str | os.PathLike[str], progress: Progress | None = None) -> Path:
     """Every run of the campaign in one rerun file (one recording per run), from the runs' summaries.
 
@@ -139,7 +152,7 @@ def write_rrd(a: CampaignAnalysis, path: str | os.PathLike[str], progress: Progr
             shutil.copyfile(parts[0], path)
         else:
             env = dict(os.environ, RERUN_ANALYTICS="off", XDG_CONFIG_HOME=str(Path(tmp) / "config"))
-            cmd = [sys.executable, "-m", "rerun", "rrd", "merge", "-o", str(path), *map(str, parts)]
+            cmd = [*rerun_cli(), "rrd", "merge", "-o", str(path), *map(str, parts)]
             try:
                 done = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
             except (OSError, subprocess.TimeoutExpired) as exc:
@@ -251,6 +264,7 @@ def compare_campaign(root: str | os.PathLike[str], *, report: bool = True, rrd: 
     CampaignError
         See :func:`compare.campaign.load_campaign` and :func:`compare.analysis.analyse_campaign`.
     """
+    from compare.batch import WORKER_MODULES
     from compare.campaign import load_campaign
 
     from fieldlog.executor import make_executor
@@ -260,7 +274,7 @@ def compare_campaign(root: str | os.PathLike[str], *, report: bool = True, rrd: 
     own = executor is None
     if own and str(root).startswith("memory://"):
         workers, scheduler = 1, None          # fsspec's memory file system lives in this process only
-    ex = make_executor(workers, scheduler) if own else executor
+    ex = make_executor(workers, scheduler, preload=WORKER_MODULES) if own else executor
     try:
         a = analyse_campaign(c, cutoff_Hz=cutoff_Hz, progress=progress, executor=ex, cache=cache)
     finally:
