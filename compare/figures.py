@@ -50,6 +50,14 @@ def _plt():
     return plt
 
 
+def _save(fig, path: Path) -> Path:
+    """Write a figure as a PNG (Agg, 100 dpi; zlib level 3: quicker than the default 6, the files as large
+    within a few per cent for these line plots) and close it."""
+    fig.savefig(path, dpi=100, pil_kwargs={"compress_level": 3})
+    _plt().close(fig)
+    return path
+
+
 def _fig_run_draft(r: RunAnalysis, a: CampaignAnalysis, path: Path) -> Path:
     plt = _plt()
     tr = r.trace
@@ -76,15 +84,13 @@ def _fig_run_draft(r: RunAnalysis, a: CampaignAnalysis, path: Path) -> Path:
     ax.fill_between([z0, z1], [m.ci95[0]] * 2, [m.ci95[1]] * 2, color="k", alpha=0.15, lw=0,
                     label=f"zone mean {m.mean:.0f} N, 95% CI {m.ci95[0]:.0f}-{m.ci95[1]:.0f}")
     ax.set_ylabel("draft, N")
-    ax.set_title(f"{r.name} ({r.treatment}, replicate {r.replicate})", fontsize=10)
+    ax.set_title(f"{r.name} ({r.treatment}, replicate {r.replicate})", y=1.0, fontsize=10)
     lo = np.nanpercentile(tr["draft_N"], 1) if tr["draft_N"].size else 0
     hi = np.nanpercentile(tr.get("draft_max_N", tr["draft_N"]), 99.5) if tr["draft_N"].size else 1
     ax.set_ylim(min(0.0, lo), hi * 1.15 if hi > 0 else 1.0)
     ax.legend(fontsize=7, loc="lower center", ncol=3)
     fig.subplots_adjust(left=0.09, right=0.98, bottom=0.14, top=0.91)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def _proxies(*specs: tuple[str, dict]) -> tuple[list, list]:
@@ -127,7 +133,7 @@ def _fig_treatments(a: CampaignAnalysis, path: Path) -> Path:
         span = max(vals) - min(vals)
         ax.set_ylim(min(vals) - 0.6 * span - 50, max(vals) + 0.6 * span + 50)
     ax.set_ylabel("mean draft in the test zone, N")
-    ax.set_title("draft per treatment", fontsize=9)
+    ax.set_title("draft per treatment", y=1.0, fontsize=9)
     h, lab = _proxies(*specs)
     ax.legend(h, lab, fontsize=7, loc="best")
     if bx is not None:
@@ -151,11 +157,9 @@ def _fig_treatments(a: CampaignAnalysis, path: Path) -> Path:
         bx.set_ylim(min(lows) - pad, max(highs) + 3 * pad)
         bx.set_ylabel("draft, N")
         bx.set_title(f"analytical, {an['speed_m_s']:.2f} m/s, {an['depth_mm']:g} mm\n(bar: band, line: nominal)",
-                     fontsize=8)
+                     y=1.0, fontsize=8)
     fig.subplots_adjust(left=0.09, right=0.98, bottom=0.08, top=0.88, wspace=0.35)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def _fig_spectrum(r: RunAnalysis, path: Path) -> Path:
@@ -184,15 +188,13 @@ def _fig_spectrum(r: RunAnalysis, path: Path) -> Path:
     ax.set_xlim(0, top)
     ax.set_xlabel("frequency, Hz")
     ax.set_ylabel("acceleration amplitude, m/s²")
-    ax.set_title(f"{r.name}: vibration in the test zone ({r.zone.t0_s:.1f}-{r.zone.t1_s:.1f} s)", fontsize=10)
+    ax.set_title(f"{r.name}: vibration in the test zone ({r.zone.t0_s:.1f}-{r.zone.t1_s:.1f} s)", y=1.0, fontsize=10)
     if r.vibration:
         ax.legend(fontsize=7, loc="upper right")
     else:
         ax.text(0.5, 0.5, "no acceleration analysed", transform=ax.transAxes, ha="center")
     fig.subplots_adjust(left=0.09, right=0.98, bottom=0.14, top=0.91)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def _fig_penetration(a: CampaignAnalysis, path: Path) -> Path | None:
@@ -215,12 +217,10 @@ def _fig_penetration(a: CampaignAnalysis, path: Path) -> Path | None:
         ax.set_ylim(max(b[1] for b in a.campaign.bands_mm) + 50, 0)
         ax.set_xlabel("cone index, kPa (mean, 95% CI)")
         ax.set_ylabel("depth, mm")
-        ax.set_title(f"cone {g.cone}: {', '.join(g.formats)}", fontsize=9)
+        ax.set_title(f"cone {g.cone}: {', '.join(g.formats)}", y=1.0, fontsize=9)
         ax.legend(fontsize=7, loc="lower left")
     fig.subplots_adjust(left=0.15 / len(groups) + 0.02, right=0.98, bottom=0.11, top=0.93, wspace=0.3)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 #: The colour of a V&V 20 verdict in the figures (the page's classes match).
@@ -268,16 +268,14 @@ def _fig_model(a: CampaignAnalysis, path: Path) -> Path | None:
         x.set_xticks(range(len(names)), names)
         x.set_xlim(-0.6, len(names) - 0.4)
     ax.set_ylabel("draft reduction, %: positive = less")
-    ax.set_title("field and model", fontsize=10)
+    ax.set_title("field and model", y=1.0, fontsize=10)
     bx.set_ylabel("comparison error E, percentage points")
-    bx.set_title("ASME V&V 20: model error in E ± k·u_val", fontsize=10)
+    bx.set_title("ASME V&V 20: model error in E ± k·u_val", y=1.0, fontsize=10)
     ax.legend(fontsize=7)
     if a.validation:
         bx.legend(fontsize=7)
     fig.subplots_adjust(left=0.08, right=0.98, bottom=0.1, top=0.92, wspace=0.28)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def write_figures(a: CampaignAnalysis, folder: str | os.PathLike[str],
