@@ -35,7 +35,15 @@ from typing import Any, Callable, Iterator
 from compare.cache import ARTEFACTS, RunCache, RunIndex, file_sha256, file_stamp, is_url, run_key, write_manifest
 from compare.summary import manifest_row, record_span_s, summarise
 
-__all__ = ["analyse_runs", "analyse_task", "identify", "BatchInfo"]
+__all__ = ["analyse_runs", "analyse_task", "identify", "BatchInfo", "WORKER_MODULES"]
+
+#: What a worker imports to analyse a run and draw it: a process pool's forkserver imports these
+#: once (:func:`fieldlog.executor.make_executor`'s ``preload``) and forks every worker from there.
+#: Not rerun (``fieldlog.view``): importing it starts two native threads, and a process is forked
+#: from the forkserver only because the forkserver never ran a thread; each worker imports it
+#: itself at its first run (0.6 s).
+WORKER_MODULES = ("compare.batch", "compare.run", "compare.summary", "compare.figures", "compare.report",
+                  "fieldlog.store.reader", "fieldlog.accel", "fieldlog.spectrum.estimate", "fieldlog.spectrum.track")
 
 Progress = Callable[[str, int, int, str], None]
 
@@ -134,6 +142,18 @@ def peak_rss_MB() -> float | None:
     return kb / 1024.0 if sys.platform != "darwin" else kb / 2**20
 
 
+def _for(ex: cf.Executor, n_tasks: int) -> cf.Executor:
+    """Where ``n_tasks`` tasks run: ``ex``, but one task of a process pool in this process (a warm
+    compare with one new run: a second process cannot make it faster, and a pool not started yet
+    is then never started, which saves its start-up: the forkserver's imports, a second of CPU).
+    The results are the same (the workers sum with this process's BLAS threads)."""
+    from fieldlog.executor import InlineExecutor
+
+    if n_tasks <= 1 and isinstance(ex, cf.ProcessPoolExecutor):
+        return InlineExecutor()
+    return ex
+
+
 def _run_all(ex: cf.Executor, submit: Callable[[int], cf.Future], n: int,
              on_done: Callable[[int, Any], None]) -> None:
     """Submit tasks ``0..n-1`` and call ``on_done(i, result)`` as each completes; then raise the first
@@ -217,7 +237,7 @@ def analyse_runs(campaign: Any, *, cutoff_Hz: float = 10.0, segment_s: float = 2
             ident.append((None, size, stamp))
     todo = [i for i, (h, _s, _st) in enumerate(ident) if h is None]
     if todo and cache:
-        hashes = list(ex.map(identify, [entries[i].path for i in todo]))
+        hashes = list(_for(ex, len(todo)).map(identify, [entries[i].path for i in todo]))
         for i, h in zip(todo, hashes):
             ident[i] = (h, ident[i][1], ident[i][2])
     info.seconds["identify"] = time.perf_counter() - t0
@@ -261,11 +281,12 @@ def analyse_runs(campaign: Any, *, cutoff_Hz: float = 10.0, segment_s: float = 2
 
     def submit(j: int) -> cf.Future:
         i = miss[j]
-        return ex.submit(analyse_task, entries[i], campaign, sha256=ident[i][0] or "", size_bytes=ident[i][1],
+        return run_on.submit(analyse_task, entries[i], campaign, sha256=ident[i][0] or "", size_bytes=ident[i][1],
                          stamp=ident[i][2], cache_key=keys[i], cutoff_Hz=cutoff_Hz, segment_s=segment_s,
                          figures=figures and store is not None)
 
-    _run_all(ex, submit, len(miss), finished)
+    run_on = _for(ex, len(miss))
+    _run_all(run_on, submit, len(miss), finished)
     info.seconds["analyse"] = time.perf_counter() - t1
 
     # 4. the manifest

@@ -180,16 +180,17 @@ def manifest_path(root: str | os.PathLike[str]) -> Path:
     return Path(root) / CACHE_DIR / MANIFEST
 
 
-def read_manifest(root: str | os.PathLike[str]):
-    """The campaign manifest as a pandas DataFrame (None when there is none or it cannot be read)."""
+def read_manifest(root: str | os.PathLike[str], columns: list[str] | None = None):
+    """The campaign manifest as a pandas DataFrame (None when there is none, it cannot be read or
+    lacks one of ``columns``); ``columns``: only those (the summaries' JSON, most of its bytes, left out)."""
     import pandas as pd
 
     p = manifest_path(root)
     if not p.is_file():
         return None
     try:
-        return pd.read_parquet(p)
-    except (OSError, ValueError, ImportError):
+        return pd.read_parquet(p, columns=columns)
+    except (OSError, ValueError, ImportError, KeyError):
         return None
 
 
@@ -210,10 +211,11 @@ class RunIndex:
     the file's size and stamp are those it had (see the module's text)."""
 
     def __init__(self, root: str | os.PathLike[str]) -> None:
-        df = read_manifest(root)
+        cols = ["path", "size_bytes", "stamp", "sha256", "meta_json"]
+        df = read_manifest(root, columns=cols)
         self.rows: dict[str, dict[str, Any]] = {}
-        if df is not None and {"path", "size_bytes", "stamp", "sha256", "meta_json"} <= set(df.columns):
-            for row in df[["path", "size_bytes", "stamp", "sha256", "meta_json"]].to_dict(orient="records"):
+        if df is not None and set(cols) <= set(df.columns):
+            for row in df[cols].to_dict(orient="records"):
                 self.rows[str(row["path"])] = row
 
     def known(self, path: Any, size: int, stamp: str) -> dict[str, Any] | None:

@@ -35,7 +35,7 @@ import concurrent.futures as cf
 import multiprocessing as mp
 import os
 import threading
-from typing import Any, Callable
+from typing import Any, Callable, Iterable
 
 from fieldlog.errors import FieldlogError, SchedulerError
 
@@ -128,10 +128,10 @@ def blas_env() -> dict[str, str]:
     return {k: str(n) for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
 
 
-def _process_context() -> Any:
+def _process_context(preload: Iterable[str] = ()) -> Any:
     if "forkserver" in mp.get_all_start_methods():
         ctx = mp.get_context("forkserver")
-        ctx.set_forkserver_preload(_PRELOAD)
+        ctx.set_forkserver_preload(list(dict.fromkeys([*_PRELOAD, *preload])))
         return ctx
     return mp.get_context("spawn")
 
@@ -162,7 +162,8 @@ def _dask(scheduler: str, workers: int | None) -> _DaskExecutor:
     return _DaskExecutor(client)
 
 
-def make_executor(workers: int | None = None, scheduler: str | None = None) -> cf.Executor:
+def make_executor(workers: int | None = None, scheduler: str | None = None,
+                  preload: Iterable[str] = ()) -> cf.Executor:
     """An executor for a batch of independent tasks (see the module's text).
 
     Parameters
@@ -173,6 +174,12 @@ def make_executor(workers: int | None = None, scheduler: str | None = None) -> c
     scheduler : str, optional
         ``"local"`` or a Dask scheduler address; default the ``FIELDLOG_SCHEDULER`` environment
         variable; empty or unset: no Dask.
+    preload : iterable of str
+        Modules the tasks import (``"compare.batch"`` ...): a process pool's forkserver imports them
+        once, beside numpy, scipy, pandas and matplotlib, and every worker is forked with them
+        loaded (else each worker imports them at its first task: about 1 s each for compare's,
+        rerun's included).  A module that cannot be imported is skipped (the task then fails
+        where it imports it, with its own error).
 
     Returns
     -------
@@ -196,7 +203,7 @@ def make_executor(workers: int | None = None, scheduler: str | None = None) -> c
     n = workers or default_workers()
     if n == 1:
         return InlineExecutor()
-    return cf.ProcessPoolExecutor(max_workers=n, mp_context=_process_context())
+    return cf.ProcessPoolExecutor(max_workers=n, mp_context=_process_context(preload))
 
 
 def executor_kind(ex: cf.Executor) -> dict[str, Any]:

@@ -166,6 +166,7 @@ def print_pooled_table(result: Any, console: Any = None) -> None:
 
 
 def handle(args: argparse.Namespace) -> int:
+    from compare.batch import WORKER_MODULES
     from fieldlog.executor import make_executor
 
     # one executor (process pool, Dask cluster or this process) for every campaign of the command;
@@ -173,7 +174,7 @@ def handle(args: argparse.Namespace) -> int:
     workers, scheduler = args.workers, args.scheduler
     if any(str(c).startswith("memory://") for c in args.campaign):
         workers, scheduler = 1, None
-    with make_executor(workers, scheduler) as ex:
+    with make_executor(workers, scheduler, preload=WORKER_MODULES) as ex:
         return _handle(args, ex)
 
 
