@@ -2,7 +2,7 @@
 
 For campaigns of 9, 90 and 900 short synthetic runs (``--sizes``; the three treatments, the runs
 of :func:`fieldlog.commands.demo_campaign.synthetic_campaign`: a 20 m plot at 1.5 m/s, force
-1 kHz, acceleration 3200 Hz x 3 axes, GNSS 10 Hz, about 19 s each), in one run of this script:
+1 kHz, acceleration 3200 Hz x 3 axes, GNSS 10 Hz, about 25 s each), in one run of this script:
 
 * **read** (the baseline): every run opened and everything the comparison uses read
   (``Recording.load()``, every device's arrays, GNSS, markers), in one process;
@@ -30,9 +30,16 @@ long run instead of short ones only.
 Usage::
 
     python benchmarks/bench_compare.py [--sizes 9,90,900] [--workers 1,2] [--repeat 1]
-                                       [--keep DIR] [--long-minutes 0]
+                                       [--keep DIR] [--distinct 4] [--long-minutes 0]
 
-``--keep DIR`` keeps the built campaigns (900 runs take a few minutes to write) for the next run.
+How the runs are built: ``--distinct`` runs per treatment (default 4, 12 in all) are synthesised;
+every run of a campaign is a byte copy of one of them with the replicate of its run metadata
+rewritten (:func:`derive_run`), so each has its own content hash and cache entry and is analysed
+from scratch, and the analysis does the same work as on a distinct run (same length, same
+signals; the spectrum tracker and the figures do not depend on the replicate).  What the copies do
+not vary is the data: the campaign's statistics see 4 distinct draft values per treatment
+repeated.  Building 900 runs takes seconds (synthesising each took about 4 s).
+``--keep DIR`` keeps the built campaigns for the next run.
 """
 
 from __future__ import annotations
@@ -78,27 +85,75 @@ def _draft(treatment: str, replicate: int) -> float:
     return float(STUDY[treatment]["draft_N"]) * (1.0 + 0.02 * ((replicate * 7919) % 11 - 5) / 5)
 
 
-def build_pool(folder: Path, n_max: int, workers: int) -> Path:
-    """``folder/all``: campaign.toml, the survey and ``n_max`` runs (written on ``workers`` processes)."""
+#: Replicate numbers of the distinct runs (four digits: a copy's replicate is patched in place).
+BASE_REPLICATE = 1000
+_REP_KEY = b"\x09\x00\x00\x00replicate\x04\x00\x00\x00"
+
+
+def derive_run(base: Path, dst: Path, replicate: int) -> None:
+    """``dst``: a byte copy of ``base`` with the run metadata's replicate (four digits) replaced.
+
+    The run metadata record is stored uncompressed outside the chunks, and a same-length value
+    moves no offset of the file's index; the data section's CRC is recomputed when the writer set
+    one.  The copy's content hash differs from its base's, its signals are the base's: analysing
+    it is the same work as analysing a distinct run."""
+    import struct
+    import zlib
+
+    b = bytearray(base.read_bytes())
+    i = b.find(_REP_KEY)
+    if i < 0 or b.find(_REP_KEY, i + 1) >= 0:
+        raise SystemExit(f"{base}: no single four-digit replicate in its run metadata")
+    j = i + len(_REP_KEY)
+    b[j:j + 4] = f"{replicate:04d}".encode()
+    # footer: opcode, length, summary_start, summary_offset_start, summary_crc; then the magic
+    _op, _ln, summary_start, _sos, _crc = struct.unpack("<BQQQI", bytes(b[-8 - 29:-8]))
+    end = (summary_start or len(b) - 8 - 29) - 13          # the DataEnd record
+    op, _ln, crc = struct.unpack("<BQI", bytes(b[end:end + 13]))
+    if op == 0x0F and crc:
+        b[end + 9:end + 13] = struct.pack("<I", zlib.crc32(bytes(b[:end])))
+    tmp = dst.with_suffix(".tmp")
+    tmp.write_bytes(bytes(b))
+    os.replace(tmp, dst)
+
+
+def build_pool(folder: Path, n_max: int, workers: int, distinct: int = 4) -> Path:
+    """``folder/all``: campaign.toml, the survey and the runs of every campaign size.
+
+    ``distinct`` runs per treatment are synthesised (on ``workers`` processes, replicates 1001 ...);
+    every run of a campaign, ``TREATMENT-R.mcap``, is one of them (``(R - 1) % distinct``) with its
+    replicate rewritten to R (:func:`derive_run`): 900 runs are built in seconds, not an hour."""
     from fieldlog.commands.demo_campaign import synthetic_campaign
     from fieldlog.executor import make_executor
 
     root = folder / "all"
-    reps = -(-n_max // 3)
-    have = {p.stem for p in (root / "runs").glob("*.mcap")} if (root / "campaign.toml").is_file() else set()
-    if not have:
+    bases = root / "bases"
+    if not (root / "campaign.toml").is_file():
         synthetic_campaign(root, replicates=1, draft_N={t: [_draft(t, 1)] for t in TREATMENTS}, sc900_probes=2,
                            penetroviewer_probes=0, plot=(RUN["plot_length_m"], RUN["acceleration_m"], RUN["stopping_m"]),
                            speed_m_s=RUN["speed_m_s"], accel_fs_Hz=RUN["accel_fs_Hz"])
-        have = {p.stem for p in (root / "runs").glob("*.mcap")}
-    todo = [(t, r) for r in range(1, reps + 2) for t in TREATMENTS if f"{t}-{r}" not in have]   # +1: the warm runs
+        for p in (root / "runs").glob("*.mcap"):
+            p.unlink()
+    bases.mkdir(exist_ok=True)
+    todo = [(t, j) for j in range(1, distinct + 1) for t in TREATMENTS if not (bases / f"{t}-{j}.mcap").is_file()]
     if todo:
         t0 = time.perf_counter()
         with make_executor(workers) as ex:
-            list(ex.map(_write_run, [str(root / "runs" / f"{t}-{r}.mcap") for t, r in todo], [t for t, _ in todo],
-                        [r for _, r in todo], [_draft(t, r) for t, r in todo], ["bench"] * len(todo),
+            list(ex.map(_write_run, [str(bases / f"{t}-{j}.mcap") for t, j in todo], [t for t, _ in todo],
+                        [BASE_REPLICATE + j for _, j in todo], [_draft(t, j) for t, j in todo], ["bench"] * len(todo),
                         [RUN["plot_length_m"]] * len(todo)))
-        print(f"  wrote {len(todo)} runs in {time.perf_counter() - t0:.0f} s", flush=True)
+        print(f"  synthesised {len(todo)} distinct runs in {time.perf_counter() - t0:.0f} s", flush=True)
+    reps = -(-n_max // 3)
+    t0 = time.perf_counter()
+    made = 0
+    for r in range(1, reps + 2):                                    # +1: the warm runs
+        for t in TREATMENTS:
+            dst = root / "runs" / f"{t}-{r}.mcap"
+            if not dst.is_file():
+                derive_run(bases / f"{t}-{(r - 1) % distinct + 1}.mcap", dst, r)
+                made += 1
+    if made:
+        print(f"  derived {made} runs from them in {time.perf_counter() - t0:.1f} s", flush=True)
     return root
 
 
@@ -233,6 +288,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", default="1,2", help="worker counts of the cold and warm compares (default 1,2)")
     ap.add_argument("--repeat", type=int, default=1, help="fresh processes per measurement (best and median)")
     ap.add_argument("--keep", type=Path, default=None, help="folder to build the campaigns in and keep")
+    ap.add_argument("--distinct", type=int, default=4,
+                    help="distinct synthetic runs per treatment; the others are their copies (default 4)")
     ap.add_argument("--long-minutes", type=float, default=0.0, help="also time one run this long (0: no)")
     a = ap.parse_args(argv)
     sizes = sorted(int(s) for s in a.sizes.split(","))
@@ -245,7 +302,7 @@ def main(argv: list[str] | None = None) -> int:
         folder = Path(tmp.name)
     folder.mkdir(parents=True, exist_ok=True)
     print(f"building {max(sizes)} short synthetic runs in {folder} ...", flush=True)
-    pool = build_pool(folder, max(sizes), max(workers))
+    pool = build_pool(folder, max(sizes), max(workers), a.distinct)
     table = {}
     try:
         for n in sizes:
