@@ -99,15 +99,19 @@ def identify(path: Any) -> str:
     return file_sha256(path)
 
 
-def _draw(summary: Any, campaign: Any) -> dict[str, bytes]:
-    """The run's figures and its recording of ``campaign.rrd`` (:data:`compare.cache.ARTEFACTS`), as bytes."""
+def _draw(summary: Any, campaign: Any, seconds: dict[str, float]) -> dict[str, bytes]:
+    """The run's figures and its recording of ``campaign.rrd`` (:data:`compare.cache.ARTEFACTS`), as bytes;
+    the time each took added to ``seconds`` (``figures``, ``rrd``)."""
     from compare.figures import write_run_figures
     from compare.report import run_rrd
 
     with tempfile.TemporaryDirectory(prefix="fieldlog-fig-") as tmp:
+        t0 = time.perf_counter()
         paths = write_run_figures(summary, campaign, Path(tmp))
         out = {k.split(":", 1)[0]: Path(p).read_bytes() for k, p in paths.items()}
+        t1 = time.perf_counter()
         out["rrd"] = run_rrd(summary, Path(tmp) / "run.rrd").read_bytes()
+        seconds["figures"], seconds["rrd"] = t1 - t0, time.perf_counter() - t1
         return out
 
 
@@ -118,18 +122,18 @@ def analyse_task(entry: Any, campaign: Any, *, sha256: str, size_bytes: int, sta
     (No argument is called ``key``: Dask's ``Client.submit`` takes that one for itself.)"""
     from compare.run import analyse_run
 
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     with _local(entry) as local:
         full = analyse_run(local, campaign, cutoff_Hz=cutoff_Hz, segment_s=segment_s)
-    t1 = time.perf_counter()
     span = record_span_s(full)
     summary = summarise(full)
     del full
     summary = dataclasses.replace(summary, path=entry.path)
-    figs = _draw(summary, campaign) if figures else {}
-    t2 = time.perf_counter()
+    seconds = {"analysis": time.perf_counter() - t0}
+    figs = _draw(summary, campaign, seconds) if figures else {}
+    seconds["cpu"] = time.process_time() - cpu0          # this process's CPU time for the run (all its threads)
     row = manifest_row(summary, sha256=sha256, size_bytes=size_bytes, stamp=stamp, duration_s=span, key=cache_key)
-    return TaskResult(summary, row, figs, {"analysis": t1 - t0, "figures": t2 - t1}, peak_rss_MB())
+    return TaskResult(summary, row, figs, seconds, peak_rss_MB())
 
 
 def peak_rss_MB() -> float | None:

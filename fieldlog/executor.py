@@ -9,8 +9,9 @@ simulations):
 * ``workers=N``: a :class:`~concurrent.futures.ProcessPoolExecutor` of ``N`` processes
   (default: the cores of the machine).  Workers are started by a *forkserver* (where the
   platform has one, else *spawn*): a clean process that never ran a thread (numba's, rerun's or
-  BLAS's), which imports numpy, scipy, pandas and matplotlib once and forks each worker from
-  there;
+  BLAS's), which imports numpy, scipy, pandas and matplotlib (and the caller's ``preload``)
+  once and forks each worker from there; the workers' idle BLAS threads sleep at once instead of
+  spinning on a core another worker wants (``OPENBLAS_THREAD_TIMEOUT``);
 * ``scheduler="local"``: a Dask ``distributed.LocalCluster`` of ``workers`` processes on this
   machine (one thread each, BLAS threaded as this process: :func:`blas_env`), on the loopback
   interface only, closed with the executor;
@@ -128,7 +129,18 @@ def blas_env() -> dict[str, str]:
     return {k: str(n) for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
 
 
+#: OpenBLAS's idle threads spin 2**28 cycles (about 0.1 s) after each call before they sleep, on a
+#: core another worker wants; 2**4: they sleep at once.  It does not change how a product is split
+#: between threads, so the numbers are the same.
+_WORKER_ENV = {"OPENBLAS_THREAD_TIMEOUT": "4"}
+
+
 def _process_context(preload: Iterable[str] = ()) -> Any:
+    # the workers' environment: put into this process's own (where its BLAS, loaded already, no longer
+    # reads it), because the forkserver is started, from it, at the pool's first task; a value the user
+    # set is kept
+    for k, v in _WORKER_ENV.items():
+        os.environ.setdefault(k, v)
     if "forkserver" in mp.get_all_start_methods():
         ctx = mp.get_context("forkserver")
         ctx.set_forkserver_preload(list(dict.fromkeys([*_PRELOAD, *preload])))
@@ -151,7 +163,7 @@ def _dask(scheduler: str, workers: int | None) -> _DaskExecutor:
         # environment before it spawns a worker: give it this process's BLAS threads instead, so
         # the workers, and any pool started from here later, sum as this process does
         pre = dict(dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {})
-        with dask.config.set({"distributed.nanny.pre-spawn-environ": {**pre, **blas_env()}}):
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": {**pre, **_WORKER_ENV, **blas_env()}}):
             cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
                                    host="127.0.0.1", dashboard_address="127.0.0.1:0", worker_dashboard_address=None)
         return _DaskExecutor(Client(cluster), cluster)

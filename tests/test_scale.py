@@ -147,6 +147,21 @@ def test_process_pool_and_report_from_the_cache(campaign_dir, reference, tmp_pat
     drawn = r.analysis.run_figures["draft:traditional-1"]
     assert (r.report_dir / figs["draft:traditional-1"]).read_bytes() == Path(drawn).read_bytes()
 
+    # one run to analyse again (its cache entry gone): the driver does it, the pool is never started
+    import concurrent.futures as cf
+
+    from compare.analysis import analyse_campaign
+    from compare.campaign import load_campaign
+    from fieldlog.executor import make_executor
+
+    shutil.rmtree(Path(drawn).parent)
+    with make_executor(2) as ex:
+        assert isinstance(ex, cf.ProcessPoolExecutor)
+        again = analyse_campaign(load_campaign(root), executor=ex)
+        assert not ex._processes                       # noqa: SLF001 - no public accessor
+    assert again.batch["analysed"] == 1 and again.batch["cached"] == 5
+    assert _doc(again) == reference
+
 
 def test_campaign_on_an_in_memory_file_system(campaign_dir, reference, tmp_path, monkeypatch):
     import fsspec
