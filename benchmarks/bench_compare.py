@@ -10,7 +10,10 @@ of :func:`fieldlog.commands.demo_campaign.synthetic_campaign`: a 20 m plot at 1.
   runs analysed and their figures drawn on the workers, statistics, report, ``campaign.rrd``)
   with an empty cache, on 1 worker (this process) and on 2 (a process pool);
 * **warm**: the same after adding one run to the campaign: the cache holds the others, so one
-  run is analysed and the statistics and the report are made again.
+  run is analysed and the statistics and the report are made again;
+* **one run, part by part** (in this process): read, analysis, the spectrum part of it, the two
+  figures, the campaign.rrd part, each against the read: where the per-run goal is lost, and the
+  spectrum alone against the read as its floor.
 
 Every measurement is a fresh process (this script with ``--child``): its imports are done
 before its clock starts, the files are in the page cache (written or read just before), and
@@ -193,9 +196,12 @@ def child(argv: list[str]) -> None:
         out["seconds"] = time.perf_counter() - t0
     else:
         workers = int(argv[2])
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), time.process_time()
         r = compare_campaign(root, workers=workers, rrd=True)
         out["seconds"] = time.perf_counter() - t0
+        # CPU time of the compare: this process's, plus the workers' runs when they ran elsewhere
+        out["cpu_s"] = time.process_time() - cpu0 + (r.analysis.batch["seconds"].get("worker_cpu", 0.0)
+                                                     if r.analysis.batch["executor"]["kind"] != "one process" else 0.0)
         out["timings"] = r.timings_s
         out["batch"] = r.analysis.batch
         out["duration_s"] = [float(x) for x in _durations(root)]
@@ -231,6 +237,35 @@ def med(rows: list[dict], key: str = "seconds") -> float:
 
 def best(rows: list[dict], key: str = "seconds") -> float:
     return min(r[key] for r in rows)
+
+
+def cores(rows: list[dict]) -> str:
+    """The cores the compare used on average: its CPU time (driver and workers) over its wall time."""
+    r = min(rows, key=lambda x: x["seconds"])
+    return f"[{r['cpu_s'] / r['seconds']:.2f} cores used]" if r.get("cpu_s") else ""
+
+
+def _burn(cpu_s: float) -> float:
+    t = time.process_time()
+    while time.process_time() - t < cpu_s:
+        pass
+    return cpu_s
+
+
+def cores_given(n: int = 2, cpu_s: float = 1.0) -> str:
+    """How many cores the machine gives this benchmark now: ``n`` processes each burning ``cpu_s`` of
+    CPU; their CPU time over the wall time.  Linux shares the CPU between sessions (autogroups) before
+    processes: while another session is busy, ``n`` workers of ours get that session's share, not ``n``
+    cores, and no speed-up from workers can exceed this figure."""
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    with cf.ProcessPoolExecutor(n, mp_context=mp.get_context("spawn")) as ex:
+        list(ex.map(abs, range(n)))                                   # started before the clock
+        t0 = time.perf_counter()
+        list(ex.map(_burn, [cpu_s] * n))
+        wall = time.perf_counter() - t0
+    return f"cores given to {n} busy processes of this benchmark: {n * cpu_s / wall:.2f}"
 
 
 def fmt(rows: list[dict]) -> str:
@@ -277,6 +312,53 @@ def long_run(folder: Path, minutes: float, repeat: int) -> dict:
     return {"per_s": res.median / span, "ratio": res.median / base.median}
 
 
+# ----------------------------------------------------------------------------- one run, part by part
+def breakdown(root: Path, repeat: int) -> None:
+    """Per run, in this process (imports done, each part warmed up once, best and median of
+    ``repeat``, at least 3): reading it (the baseline), its whole analysis, the spectrum part of
+    that analysis alone (every acceleration axis tracked and fitted in the test zone), its two
+    figures and its part of campaign.rrd.  The spectrum alone against the read is the floor of
+    "analysis + figures <= 2x read" while every axis is tracked."""
+    import fieldlog
+    from _timing import measure as timed
+    from compare.batch import analyse_task
+    from compare.campaign import load_campaign
+    from compare.figures import write_run_figures
+    from compare.report import run_rrd
+    from compare.run import analyse_run
+    from compare.vibration import analyse_vibration
+
+    c = load_campaign(root)
+    e = next(x for x in c.runs if x.treatment == "y_vibration")
+    n = max(3, repeat)
+    full = analyse_run(e, c)
+    t = c.treatments.get(e.treatment)
+    summary = analyse_task(e, c, sha256="", size_bytes=0, stamp="", cache_key="", cutoff_Hz=10.0, segment_s=2.0,
+                           figures=False).summary
+
+    def read():
+        rec = fieldlog.open(e.path).load()
+        return [rec.arrays(d) for d in rec.devices], rec.gnss, rec.markers
+
+    rec = fieldlog.open(e.path).load()
+    tmp = Path(tempfile.mkdtemp(prefix="bench_compare-fig-"))
+    try:
+        parts = {"read (baseline)": timed(read, n),
+                 "analysis (read included)": timed(lambda: analyse_run(e, c), n),
+                 "  of which the spectrum": timed(lambda: analyse_vibration(rec, full.zone, t, segment_s=2.0), n),
+                 "two figures": timed(lambda: write_run_figures(summary, c, tmp), n),
+                 "campaign.rrd part": timed(lambda: run_rrd(summary, tmp / "run.rrd"), n)}
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    base = parts["read (baseline)"].median
+    print(f"\n== one run ({e.name}), part by part, in one process; {load_line()} ==")
+    for k, v in parts.items():
+        print(f"  {k:26s} {v}   {v.median / base:6.2f}x read")
+    whole = sum(parts[k].median for k in ("analysis (read included)", "two figures", "campaign.rrd part"))
+    print(f"  per run in all              {whole / base:6.2f}x read (goal <= 2); the spectrum alone "
+          f"{parts['  of which the spectrum'].median / base:.2f}x read is its floor", flush=True)
+
+
 # ----------------------------------------------------------------------------- the whole benchmark
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
@@ -290,11 +372,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--keep", type=Path, default=None, help="folder to build the campaigns in and keep")
     ap.add_argument("--distinct", type=int, default=4,
                     help="distinct synthetic runs per treatment; the others are their copies (default 4)")
+    ap.add_argument("--no-breakdown", action="store_true", help="skip one run's part-by-part timing")
     ap.add_argument("--long-minutes", type=float, default=0.0, help="also time one run this long (0: no)")
     a = ap.parse_args(argv)
     sizes = sorted(int(s) for s in a.sizes.split(","))
     workers = sorted(int(w) for w in a.workers.split(","))
-    print(load_line("at start"), flush=True)
+    print(load_line("at start") + f"; {cores_given()}", flush=True)
     tmp = None
     folder = a.keep
     if folder is None:
@@ -337,7 +420,7 @@ def main(argv: list[str] | None = None) -> int:
                 c0 = cold[0]
                 tm = c0["timings"]
                 rss_w = c0["batch"].get("worker_peak_rss_MB")
-                print(f"  cold, {w} worker{'s' if w > 1 else ' '}          {fmt(cold)}   {1e3 * med(cold) / n:7.1f} ms/run   "
+                print(f"  cold, {w} worker{'s' if w > 1 else ' '}          {fmt(cold)}   {cores(cold)}   {1e3 * med(cold) / n:7.1f} ms/run   "
                       f"peak RSS {best(cold, 'peak_rss_MB'):6.0f} MB" + (f" (+ workers {rss_w:.0f} MB each)" if w > 1 and rss_w else "")
                       + f"   [analysis {tm.get('analysis', 0):.1f} s, figures {tm.get('figures', 0):.1f} s, "
                         f"rrd {tm.get('rrd', 0):.1f} s]", flush=True)
@@ -357,9 +440,11 @@ def main(argv: list[str] | None = None) -> int:
                 s = med(row[workers[0]]["cold"]) / med(row[workers[-1]]["cold"])
                 print(f"  {workers[-1]} workers / {workers[0]} (cold)     {s:6.2f}x faster  "
                       f"(goal >= 1.7: {'met' if s >= 1.7 else 'MISSED'})")
-            print(f"  {load_line()}", flush=True)
+            print(f"  {load_line()}; {cores_given()}", flush=True)
             row["duration_s"] = statistics.mean(row[w1]["cold"][0]["duration_s"])
             table[n] = row
+        if not a.no_breakdown:
+            breakdown(campaign_of(pool, folder, sizes[0])[0], a.repeat)
         big = [n for n in sizes if n >= 90]
         if len(big) >= 2:
             lo, hi = big[0], big[-1]
