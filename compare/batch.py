@@ -276,6 +276,7 @@ def analyse_runs(campaign: Any, *, cutoff_Hz: float = 10.0, segment_s: float = 2
         if store is not None:
             paths = store.store(keys[i], res.summary, res.row, res.figures)
             info.figures.update({f"{kind}:{entries[i].name}": p for kind, p in paths.items()})
+        res.figures.clear()        # their bytes (0.2 MB a run) are on disk: the future holds res to the end
         for k, v in res.seconds.items():
             info.seconds[f"worker_{k}"] = info.seconds.get(f"worker_{k}", 0.0) + v
         if res.peak_rss_MB is not None:
