@@ -47,6 +47,10 @@ WORKER_MODULES = ("compare.batch", "compare.run", "compare.summary", "compare.fi
 
 Progress = Callable[[str, int, int, str], None]
 
+#: New local run files up to this many bytes in all are hashed by the driver (64 MB: a tenth of a
+#: second) rather than by workers, which a pool would have to start for it.
+HASH_HERE_BYTES = 64 << 20
+
 
 @dataclass
 class BatchInfo:
@@ -241,7 +245,8 @@ def analyse_runs(campaign: Any, *, cutoff_Hz: float = 10.0, segment_s: float = 2
             ident.append((None, size, stamp))
     todo = [i for i, (h, _s, _st) in enumerate(ident) if h is None]
     if todo and cache:
-        hashes = list(_for(ex, len(todo)).map(identify, [entries[i].path for i in todo]))
+        here = sum(ident[i][1] for i in todo) <= HASH_HERE_BYTES and not any(is_url(entries[i].path) for i in todo)
+        hashes = list((InlineExecutor() if here else _for(ex, len(todo))).map(identify, [entries[i].path for i in todo]))
         for i, h in zip(todo, hashes):
             ident[i] = (h, ident[i][1], ident[i][2])
     info.seconds["identify"] = time.perf_counter() - t0

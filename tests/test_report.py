@@ -11,6 +11,7 @@ import subprocess
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from fieldlog.commands.demo_campaign import synthetic_campaign
@@ -83,6 +84,8 @@ def test_fieldlog_compare_pools_a_campaigns_toml(report, tmp_path, capsys):
     for n in ("season-1", "season-2"):
         shutil.copytree(src / "runs", tmp_path / n / "runs")
         shutil.copytree(src / "penetrometer", tmp_path / n / "penetrometer")
+        # the same runs, so their cached summaries (keyed by content and settings, not by folder): none is analysed again
+        shutil.copytree(src / ".fieldlog" / "cache", tmp_path / n / ".fieldlog" / "cache")
         text = (src / "campaign.toml").read_text()
         (tmp_path / n / "campaign.toml").write_text(re.sub(r'(?m)^name = .*$', f'name = "{n}"', text, count=1))
     (tmp_path / "campaigns.toml").write_text('[pool]\nname = "two seasons"\ncampaigns = ["season-1", "season-2"]\n')
@@ -98,6 +101,9 @@ def test_fieldlog_compare_pools_a_campaigns_toml(report, tmp_path, capsys):
     assert y["verdict"] in ("consistent", "undetermined")                                   # the study states no u
     assert (tmp_path / "report" / "index.html").is_file() and (tmp_path / "season-1" / "report" / "index.html").is_file()
     assert (tmp_path / "report" / "figures" / "forest_draft.png").is_file()
+    for n in ("season-1", "season-2"):
+        man = pd.read_parquet(tmp_path / n / ".fieldlog" / "manifest.parquet")
+        assert sorted(man["run"]) == sorted(r.name for r in report.analysis.runs)
     assert main(["compare", str(src), "--pool"]) == 2
 
 
