@@ -50,8 +50,19 @@ def _chi2_nodes(k: int, n: int = 40) -> tuple[np.ndarray, np.ndarray]:
     """Nodes and weights of E[g(W)], W ~ chi-square(k), by generalised Gauss-Laguerre quadrature."""
     from scipy.special import gammaln, roots_genlaguerre
 
-    x, w = roots_genlaguerre(n, k / 2.0 - 1.0)
-    return 2.0 * x, w * np.exp(-gammaln(k / 2.0))
+    with np.errstate(over="ignore", invalid="ignore"):
+        x, w = roots_genlaguerre(n, k / 2.0 - 1.0)
+        w = w * np.exp(-gammaln(k / 2.0))
+    if np.all(np.isfinite(w)):
+        return 2.0 * x, w
+    # the weights overflow (Gamma(k/2) beyond the float range: k > ~340, e.g. 300 runs a treatment);
+    # there chi-square(k) is as near normal in its cube root as the quadrature needs (Wilson-Hilferty:
+    # (W/k)^(1/3) ~ N(1 - 2/(9k), 2/(9k))), integrated by Gauss-Hermite
+    from numpy.polynomial.hermite_e import hermegauss
+
+    z, h = hermegauss(n)
+    v = 2.0 / (9.0 * k)
+    return k * (1.0 - v + math.sqrt(v) * z) ** 3, h / h.sum()
 
 
 def _check(reduction: float, cv: float, *counts: int) -> None:

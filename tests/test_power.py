@@ -46,6 +46,21 @@ def test_tukey_power_is_the_noncentral_t_beyond_q_over_root_two():
     assert tukey_power(10.0, 5.0, 4, 2) == pytest.approx(TTestIndPower().power(2.0, 4, 0.05), abs=1e-4)
 
 
+def test_tukey_with_hundreds_of_runs_a_treatment():
+    # 300 runs in each of 3 treatments: 897 degrees of freedom, where the chi-square quadrature's
+    # weights overflow (compare crashed on a 900-run campaign); the normal limit holds there
+    from statsmodels.stats.power import NormalIndPower
+
+    df = 3 * 299
+    c = st.studentized_range.ppf(0.95, 3, df) / math.sqrt(2)
+    ncp = (3.0 / 10.0) / math.sqrt(2 / 300)
+    exact = st.nct.sf(c, df, ncp) + st.nct.cdf(-c, df, ncp)
+    assert tukey_power(3.0, 10.0, 300, 3) == pytest.approx(exact, abs=1e-4)
+    m300 = min_detectable_reduction("tukey", 300, 10.0)
+    assert math.isfinite(m300) and 0 < m300 < min_detectable_reduction("tukey", 100, 10.0)
+    assert NormalIndPower().power(3.0 / 10.0, 300, 0.05) > tukey_power(3.0, 10.0, 300, 3)   # Tukey pays for 3 groups
+
+
 def test_nested_power_is_the_simulated_rate_of_the_mixed_model_test():
     rng = np.random.default_rng(1)
     R = 1000
