@@ -192,6 +192,19 @@ def read_manifest(root: str | os.PathLike[str], columns: list[str] | None = None
         return pd.read_parquet(p, columns=columns)
     except (OSError, ValueError, ImportError, KeyError):
         return None
+    finally:
+        _release_arrow()
+
+
+def _release_arrow() -> None:
+    """Give Arrow's allocator's freed pages back: it keeps what a manifest of 900 runs needed
+    (its summaries' JSON) for later otherwise, 50 MB of the report's peak at 900 runs."""
+    try:
+        import pyarrow as pa
+
+        pa.default_memory_pool().release_unused()
+    except (ImportError, AttributeError):
+        pass
 
 
 def write_manifest(root: str | os.PathLike[str], rows: list[dict[str, Any]]) -> Path:
@@ -203,6 +216,7 @@ def write_manifest(root: str | os.PathLike[str], rows: list[dict[str, Any]]) -> 
     tmp = p.with_name(p.name + ".tmp")
     pd.DataFrame(rows).to_parquet(tmp, index=False)
     os.replace(tmp, p)
+    _release_arrow()
     return p
 
 
