@@ -35,9 +35,21 @@ from typing import Any, Callable, Iterator
 from compare.cache import ARTEFACTS, RunCache, RunIndex, file_sha256, file_stamp, is_url, run_key, write_manifest
 from compare.summary import manifest_row, record_span_s, summarise
 
-__all__ = ["analyse_runs", "analyse_task", "identify", "BatchInfo"]
+__all__ = ["analyse_runs", "analyse_task", "identify", "BatchInfo", "WORKER_MODULES"]
+
+#: What a worker imports to analyse a run and draw it: a process pool's forkserver imports these
+#: once (:func:`fieldlog.executor.make_executor`'s ``preload``) and forks every worker from there.
+#: Not rerun (``fieldlog.view``): importing it starts two native threads, and a process is forked
+#: from the forkserver only because the forkserver never ran a thread; each worker imports it
+#: itself at its first run (0.6 s).
+WORKER_MODULES = ("compare.batch", "compare.run", "compare.summary", "compare.figures", "compare.report",
+                  "fieldlog.store.reader", "fieldlog.accel", "fieldlog.spectrum.estimate", "fieldlog.spectrum.track")
 
 Progress = Callable[[str, int, int, str], None]
+
+#: New local run files up to this many bytes in all are hashed by the driver (64 MB: a tenth of a
+#: second) rather than by workers, which a pool would have to start for it.
+HASH_HERE_BYTES = 64 << 20
 
 
 @dataclass
@@ -91,15 +103,19 @@ def identify(path: Any) -> str:
     return file_sha256(path)
 
 
-def _draw(summary: Any, campaign: Any) -> dict[str, bytes]:
-    """The run's figures and its recording of ``campaign.rrd`` (:data:`compare.cache.ARTEFACTS`), as bytes."""
+def _draw(summary: Any, campaign: Any, seconds: dict[str, float]) -> dict[str, bytes]:
+    """The run's figures and its recording of ``campaign.rrd`` (:data:`compare.cache.ARTEFACTS`), as bytes;
+    the time each took added to ``seconds`` (``figures``, ``rrd``)."""
     from compare.figures import write_run_figures
     from compare.report import run_rrd
 
     with tempfile.TemporaryDirectory(prefix="fieldlog-fig-") as tmp:
+        t0 = time.perf_counter()
         paths = write_run_figures(summary, campaign, Path(tmp))
         out = {k.split(":", 1)[0]: Path(p).read_bytes() for k, p in paths.items()}
+        t1 = time.perf_counter()
         out["rrd"] = run_rrd(summary, Path(tmp) / "run.rrd").read_bytes()
+        seconds["figures"], seconds["rrd"] = t1 - t0, time.perf_counter() - t1
         return out
 
 
@@ -110,18 +126,18 @@ def analyse_task(entry: Any, campaign: Any, *, sha256: str, size_bytes: int, sta
     (No argument is called ``key``: Dask's ``Client.submit`` takes that one for itself.)"""
     from compare.run import analyse_run
 
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     with _local(entry) as local:
         full = analyse_run(local, campaign, cutoff_Hz=cutoff_Hz, segment_s=segment_s)
-    t1 = time.perf_counter()
     span = record_span_s(full)
     summary = summarise(full)
     del full
     summary = dataclasses.replace(summary, path=entry.path)
-    figs = _draw(summary, campaign) if figures else {}
-    t2 = time.perf_counter()
+    seconds = {"analysis": time.perf_counter() - t0}
+    figs = _draw(summary, campaign, seconds) if figures else {}
+    seconds["cpu"] = time.process_time() - cpu0          # this process's CPU time for the run (all its threads)
     row = manifest_row(summary, sha256=sha256, size_bytes=size_bytes, stamp=stamp, duration_s=span, key=cache_key)
-    return TaskResult(summary, row, figs, {"analysis": t1 - t0, "figures": t2 - t1}, peak_rss_MB())
+    return TaskResult(summary, row, figs, seconds, peak_rss_MB())
 
 
 def peak_rss_MB() -> float | None:
@@ -132,6 +148,18 @@ def peak_rss_MB() -> float | None:
         return None
     kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return kb / 1024.0 if sys.platform != "darwin" else kb / 2**20
+
+
+def _for(ex: cf.Executor, n_tasks: int) -> cf.Executor:
+    """Where ``n_tasks`` tasks run: ``ex``, but one task of a process pool in this process (a warm
+    compare with one new run: a second process cannot make it faster, and a pool not started yet
+    is then never started, which saves its start-up: the forkserver's imports, a second of CPU).
+    The results are the same (the workers sum with this process's BLAS threads)."""
+    from fieldlog.executor import InlineExecutor
+
+    if n_tasks <= 1 and isinstance(ex, cf.ProcessPoolExecutor):
+        return InlineExecutor()
+    return ex
 
 
 def _run_all(ex: cf.Executor, submit: Callable[[int], cf.Future], n: int,
@@ -217,7 +245,8 @@ def analyse_runs(campaign: Any, *, cutoff_Hz: float = 10.0, segment_s: float = 2
             ident.append((None, size, stamp))
     todo = [i for i, (h, _s, _st) in enumerate(ident) if h is None]
     if todo and cache:
-        hashes = list(ex.map(identify, [entries[i].path for i in todo]))
+        here = sum(ident[i][1] for i in todo) <= HASH_HERE_BYTES and not any(is_url(entries[i].path) for i in todo)
+        hashes = list((InlineExecutor() if here else _for(ex, len(todo))).map(identify, [entries[i].path for i in todo]))
         for i, h in zip(todo, hashes):
             ident[i] = (h, ident[i][1], ident[i][2])
     info.seconds["identify"] = time.perf_counter() - t0
@@ -252,6 +281,7 @@ def analyse_runs(campaign: Any, *, cutoff_Hz: float = 10.0, segment_s: float = 2
         if store is not None:
             paths = store.store(keys[i], res.summary, res.row, res.figures)
             info.figures.update({f"{kind}:{entries[i].name}": p for kind, p in paths.items()})
+        res.figures.clear()        # their bytes (0.2 MB a run) are on disk: the future holds res to the end
         for k, v in res.seconds.items():
             info.seconds[f"worker_{k}"] = info.seconds.get(f"worker_{k}", 0.0) + v
         if res.peak_rss_MB is not None:
@@ -261,11 +291,12 @@ def analyse_runs(campaign: Any, *, cutoff_Hz: float = 10.0, segment_s: float = 2
 
     def submit(j: int) -> cf.Future:
         i = miss[j]
-        return ex.submit(analyse_task, entries[i], campaign, sha256=ident[i][0] or "", size_bytes=ident[i][1],
+        return run_on.submit(analyse_task, entries[i], campaign, sha256=ident[i][0] or "", size_bytes=ident[i][1],
                          stamp=ident[i][2], cache_key=keys[i], cutoff_Hz=cutoff_Hz, segment_s=segment_s,
                          figures=figures and store is not None)
 
-    _run_all(ex, submit, len(miss), finished)
+    run_on = _for(ex, len(miss))
+    _run_all(run_on, submit, len(miss), finished)
     info.seconds["analyse"] = time.perf_counter() - t1
 
     # 4. the manifest
