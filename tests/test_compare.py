@@ -231,7 +231,7 @@ def _copy_campaign(src: Path, dst: Path, toml: str) -> Path:
     shutil.copytree(src / "runs", dst / "runs")
     shutil.copytree(src / "penetrometer", dst / "penetrometer")
     if (src / ".fieldlog").is_dir():     # the runs' summaries travel with them: their keys are content and settings
-        shutil.copytree(src / ".fieldlog", dst / ".fieldlog")
+        shutil.copytree(src / ".fieldlog" / "cache", dst / ".fieldlog" / "cache")
     (dst / "campaign.toml").write_text(toml, encoding="utf-8")
     return dst
 
