@@ -221,6 +221,21 @@ def test_a_dip_shorter_than_the_knots_is_inside_the_u95():
     assert r.frequency_bias_Hz >= 0.5 * abs(err)          # the bias term holds it, not the noise
 
 
+def test_a_dip_the_knots_cannot_follow_leaves_the_amplitude_right_and_its_u95_tight():
+    # 5 Hz beside its order 0.5 Hz away (knots no finer than 2 s), a 2 s dip of 2 % at 30 dB: the chosen fit's
+    # amplitude was 2.9 um low (0.11 %) with a u95 of 7.2 um (its residual's level raised 50-fold by the misfit, and
+    # the difference from the finer fit as bias); the backfitted finer fundamental's amplitude is 0.2 um off
+    f0 = 5.0
+    a, f = shovel(f0, _dip(f0, 5.0, 2.0), snr_dB=30.0, seed=2)
+    r = run(a)
+    assert r.model == "tracked"
+    err_mm = r.displacement_amplitude_mm - 1e3 * X0
+    assert abs(err_mm) <= r.displacement_u95_statistical_mm
+    assert abs(err_mm) <= 4e-4 * 1e3 * X0
+    assert r.displacement_u95_statistical_mm <= 1.2e-3 * 1e3 * X0
+    assert abs(r.frequency_Hz - span_mean(r, f)) <= r.frequency_u95_Hz
+
+
 def test_the_fundamental_is_the_line_with_the_most_power_not_the_tallest_peak():
     # 480 Hz spread by a 3 % drift over ~60 bins of a 2 s spectrum, beside a steady 432 Hz line of 16 % of its
     # power whose peak stands higher: the fundamental is the spread line (Parseval: the power under the hump)

@@ -28,7 +28,10 @@ is then followed in time:
    other tones held and re-estimated in turn, by backfitting [5]_) and added in quadrature.  The
    frequency's bias is at least the phase misfit left at the span's two end samples (an excursion
    shorter than the knots, a dip of a period or two, makes the spline ring to the ends, where the
-   run mean is read [3]_), when it is significant.
+   run mean is read [3]_), when it is significant.  Where the nearest tone holds the knots back, the
+   amplitudes are read from the backfitted finer fundamental (with its own residual's noise, and its
+   difference from the joint finer fit as bias): the chosen fit's are biased by the excursion it cannot
+   follow, by about that difference, and its residual's level is raised by the same misfit.
 
 References
 ----------
@@ -56,6 +59,7 @@ from fieldlog.errors import SignalError
 from fieldlog.spectrum._stats import chi2_ppf
 from fieldlog.spectrum.bspline import _Basis, _chol_banded, _chol_solve, _ls_spline
 from fieldlog.spectrum.demod import ATTEN_DB, _response, demodulate, design_lowpass
+from fieldlog.spectrum.residual import _busy, _noise_var, _steady_line
 
 __all__ = ["Track", "track_fundamental", "PASS_FRACTION", "STOP_FRACTION"]
 
@@ -271,32 +275,6 @@ def _refine(prev: _Fit, b: _Basis) -> tuple[np.ndarray, np.ndarray]:
     return a, p
 
 
-def _noise_var(e: np.ndarray, fs_d: float, H2: np.ndarray, busy: np.ndarray) -> tuple[float, int]:
-    """Complex noise variance per sample of a flat-passband baseband, and the bins it rests on.
-
-    From the residual's periodogram divided by the filter's power response ``H2`` (the noise
-    is flat before the filter), over the bins the filter passes (``H2 >= 0.25``) that hold
-    neither the fundamental nor another tone (``busy``): a misfit of the fundamental, which
-    stays near it, does not pass for noise.
-    """
-    R2 = np.abs(np.fft.fft(e)) ** 2 / e.size
-    sel = (H2 >= 0.25) & ~busy
-    if np.count_nonzero(sel) < 16:
-        sel = H2 >= 0.25
-    return float(np.mean(R2[sel] / H2[sel])), int(np.count_nonzero(sel))
-
-
-def _busy(nu: np.ndarray, f_t: np.ndarray, f_c: float, delta: float, offs: Sequence[float], T: float,
-          width: float = 1.0, bins: float = 4.0) -> np.ndarray:
-    """Baseband bins near the fundamental's excursion (plus ``width`` times the spline's bandwidth and ``bins``
-    bins) or another tone."""
-    pad = width / delta + bins / T
-    busy = (nu >= float(f_t.min()) - f_c - pad) & (nu <= float(f_t.max()) - f_c + pad)
-    for d in offs:
-        busy |= np.abs(nu - d) <= 4.0 / T
-    return busy
-
-
 # --------------------------------------------------------------------------- the tracker
 def track_fundamental(x: np.ndarray, fs_Hz: float, f_c_Hz: float, others_Hz: Sequence[float] = (),
                       name: str = "signal", find_lines: bool = True, lines_beyond_Hz: float = 0.0) -> Track:
@@ -443,6 +421,14 @@ def track_fundamental(x: np.ndarray, fs_Hz: float, f_c_Hz: float, others_Hz: Seq
     # an excursion shorter than the knots (a one-period dip) leaves a misfit that rings to the span's ends, where the
     # run-mean frequency is read: the larger of the two bias estimates is taken
     bias["f"] = max(bias["f"], _end_misfit_Hz(fit, z, tt, sol, s2, T))
+    if checks:
+        # the excursion the knots could not follow biases the amplitudes of the chosen fit by about the measured
+        # difference (a 2 % dip at 30 dB: the amplitude low by ten times its noise, the residual's level raised
+        # by the misfit): they are read from the backfitted finer fundamental instead, with its own residual's noise
+        def noise(e: np.ndarray, ft: np.ndarray, d: float) -> float:
+            return _noise_var(e, fs_d, H2, _busy(nu, ft, f_c, d, offs, T))[0]
+        for k, v in zip(("A", "X"), _backfit_amplitudes(z, t, tt, f_c, checks[-1], finer, fit.offs, noise)):
+            est[k], std[k], bias[k] = v
     a_t = b.eval(fit.alpha)
     psi = b.eval(fit.beta)
     f_t = f_c + b.eval(fit.beta, deriv=True) / (2 * math.pi)
@@ -518,17 +504,6 @@ def _residual_lines(z: np.ndarray, t: np.ndarray, tt: np.ndarray, f_c: float, fs
     return [d for _, d in found[:MAX_EXTRA_LINES]]
 
 
-def _steady_line(e: np.ndarray, tt: np.ndarray, d0: float, T: float, parts: int = 4) -> float | None:
-    """The refined offset of a residual line near ``d0`` (Hz) if it is there in every quarter of the span, else
-    None: a line is steady; the misfit of a step or a burst of noise is not (it lives in one or two quarters)."""
-    grid = d0 + np.linspace(-0.5, 0.5, 11) / T
-    amp = np.abs(np.exp(-2j * math.pi * np.outer(grid, tt)) @ e)
-    d = float(grid[int(np.argmax(amp))])
-    q = np.array_split(e * np.exp(-2j * math.pi * d * tt), parts)
-    a = np.array([abs(v.mean()) for v in q])
-    return d if a.min() >= 0.3 * a.max() else None
-
-
 def _backfit(z: np.ndarray, b: _Basis, tt: np.ndarray, fit: _Fit, rounds: int = 2) -> _Fit:
     """The fundamental alone on the basis ``b``, the other tones of ``fit`` held at their frequencies and
     re-estimated in turn (backfitting [5]_): each round fits the fundamental to
@@ -543,6 +518,26 @@ def _backfit(z: np.ndarray, b: _Basis, tt: np.ndarray, fit: _Fit, rounds: int = 
         s = _model(b, out.alpha, out.beta, E[:, :0], np.zeros(0, complex))[0]
         c = np.linalg.lstsq(E, z - s, rcond=None)[0]
         a0, p0 = out.alpha, out.beta
+    return out
+
+
+def _backfit_amplitudes(z: np.ndarray, t: np.ndarray, tt: np.ndarray, f_c: float, bf: _Fit, joint: _Fit,
+                        offs: np.ndarray, noise) -> list[tuple[float, float, float]]:
+    """Run-mean acceleration and displacement amplitudes of the backfitted fundamental ``bf`` (the other tones
+    re-estimated on the record less it), their statistical uncertainty with the noise of that residual
+    (``noise(e, f_t, delta)``), and their bias: the difference from the joint finer fit ``joint`` where significant."""
+    b = bf.basis
+    E = _E(tt, offs)
+    s = _model(b, bf.alpha, bf.beta, E[:, :0], np.zeros(0, complex))[0]
+    e = z - s - E @ np.linalg.lstsq(E, z - s, rcond=None)[0]
+    s2 = noise(e, f_c + b.eval(bf.beta, deriv=True) / (2 * math.pi), b.delta)
+    sol, sol2 = _Solver(bf.N, b.K), _Solver(joint.N, joint.basis.K)
+    (est, g), (est2, g2) = _estimates(bf, t, f_c, sol, s2), _estimates(joint, t, f_c, sol2, s2)
+    out = []
+    for k in ("A", "X"):
+        v, v2 = s2 / 2 * sol.quad(g[k]), s2 / 2 * sol2.quad(g2[k])
+        d2 = (est[k] - est2[k]) ** 2 - abs(v2 - v)
+        out.append((est[k], math.sqrt(max(v, 0.0)), math.sqrt(d2) if d2 > 0 else 0.0))
     return out
 
 
