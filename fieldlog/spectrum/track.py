@@ -51,7 +51,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -522,7 +522,8 @@ def _backfit(z: np.ndarray, b: _Basis, tt: np.ndarray, fit: _Fit, rounds: int = 
 
 
 def _backfit_amplitudes(z: np.ndarray, t: np.ndarray, tt: np.ndarray, f_c: float, bf: _Fit, joint: _Fit,
-                        offs: np.ndarray, noise) -> list[tuple[float, float, float]]:
+                        offs: np.ndarray, noise: Callable[[np.ndarray, np.ndarray, float], float]
+                        ) -> list[tuple[float, float, float]]:
     """Run-mean acceleration and displacement amplitudes of the backfitted fundamental ``bf`` (the other tones
     re-estimated on the record less it), their statistical uncertainty with the noise of that residual
     (``noise(e, f_t, delta)``), and their bias: the difference from the joint finer fit ``joint`` where significant."""
