@@ -163,7 +163,8 @@ class CanPipeline(SourcePipeline):
         self._check_skew()
 
     def _sample_indices(self, sig: dict[str, np.ndarray], t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Device sample index of every frame (the counter unwrapped across turns and gaps) and which repeat one."""
+        """Device sample index of every frame (the counter unwrapped across turns and gaps) and which repeat one;
+        keeps the batch's last counter value and time for the next batch."""
         if self.src.counter is not None:
             ctr = sig[self.src.counter].astype(np.int64)
             period = 1e9 / self.src.fs_Hz

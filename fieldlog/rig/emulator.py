@@ -377,9 +377,7 @@ class EmulatedRig(DeviceSends):
     def pending(self, port: str) -> int:
         """Bytes the pseudo-terminal ``port`` (``slcan``, ``daq``, ``gnss``) accepted and its reader
         has not taken yet: 0 once a reader has everything that was sent."""
-        if port not in self._ptys:
-            raise FieldlogError(f"no pseudo-terminal {port!r}; the rig has {', '.join(self._ptys)}", where="rig")
-        return self._ptys[port].pending
+        return self._pty(port).pending
 
     def written(self, port: str) -> int:
         """Bytes handed to the pseudo-terminal ``port`` so far.
@@ -388,9 +386,12 @@ class EmulatedRig(DeviceSends):
         reader's side (a loaded machine delays moving them there): a reader that must have
         everything waits until it has read this many bytes (as many as were written, without an unplug).
         """
+        return self._pty(port).written_bytes
+
+    def _pty(self, port: str) -> Any:
         if port not in self._ptys:
             raise FieldlogError(f"no pseudo-terminal {port!r}; the rig has {', '.join(self._ptys)}", where="rig")
-        return self._ptys[port].written_bytes
+        return self._ptys[port]
 
     @property
     def tty_paths(self) -> dict[str, str | None]:

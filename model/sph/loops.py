@@ -86,15 +86,6 @@ def _permute(a: np.ndarray, perm: np.ndarray, tmp: np.ndarray) -> None:
 
 
 @numba.njit(cache=True)
-def _permute_int(a: np.ndarray, perm: np.ndarray) -> None:
-    tmp = np.empty(perm.shape[0], dtype=a.dtype)
-    for i in range(perm.shape[0]):
-        tmp[i] = a[perm[i]]
-    for i in range(perm.shape[0]):
-        a[i] = tmp[i]
-
-
-@numba.njit(cache=True)
 def _copy_rows(dst: np.ndarray, src: np.ndarray) -> None:
     for i in range(dst.shape[0]):
         for c in range(dst.shape[1]):
@@ -128,8 +119,8 @@ def reorder(n: int, xa: np.ndarray, v: np.ndarray, rho: np.ndarray, mass: np.nda
     _permute(rho, perm, tmp1)
     _permute(mass, perm, tmp1)
     _permute(eps_p, perm, tmp1)
-    _permute_int(layer, perm)
-    _permute_int(ids, perm)
+    _permute(layer, perm, np.empty(n, dtype=layer.dtype))
+    _permute(ids, perm, np.empty(n, dtype=ids.dtype))
 
 
 @numba.njit(cache=True)
